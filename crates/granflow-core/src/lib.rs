@@ -1,0 +1,18 @@
+//! # granflow-core
+//!
+//! The physics of granflow, with no I/O: normal contact laws ([`contact`]),
+//! the two-body collision solver ([`collision`]), damping calibration and
+//! contact times ([`calibrate`]), the shared time integrator ([`integrate`]),
+//! and reference models the code is checked against ([`reference`]).
+//!
+//! Conventions follow Ji & Shen (2006), *Effect of contact force models on
+//! granular flow dynamics*, J. Eng. Mech. 132(11):1252; SI units throughout.
+
+pub mod calibrate;
+pub mod collision;
+pub mod contact;
+pub mod error;
+pub mod integrate;
+pub mod reference;
+
+pub use error::{Error, Result};
