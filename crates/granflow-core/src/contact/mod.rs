@@ -25,11 +25,13 @@
 //! [`Law`] enum is what configuration builds and matches on once per run.
 
 mod hertz;
+pub mod input;
 mod linear;
 pub mod material;
 mod power;
 
 pub use hertz::{Hertz, HertzDamping};
+pub use input::{LawInput, ResolvedLaw};
 pub use linear::Linear;
 pub use power::PowerLaw;
 
@@ -170,11 +172,41 @@ impl Law {
         }
     }
 
+    /// The law's name and parameters, for output files and messages.
+    pub fn describe(&self, tension: Tension) -> LawDescription {
+        LawDescription {
+            name: self.name(),
+            k: self.stiffness(),
+            c: self.damping(),
+            alpha: self.alpha(),
+            beta: self.beta(),
+            tension,
+        }
+    }
+
     /// True when the restitution does not depend on impact velocity,
     /// `2(beta - alpha) + (1 + alpha) = 0` (paper Eq. 6).
     pub fn velocity_independent(&self) -> bool {
         velocity_exponent(self.alpha(), self.beta()).abs() < 1e-12
     }
+}
+
+/// A law's name and parameters as written to JSON (`law` object of
+/// `collide --json`, `calibrate --json` and `summary.json`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LawDescription {
+    /// `linear`, `hertz` or `power`.
+    pub name: &'static str,
+    /// Stiffness K (N/m^alpha).
+    pub k: f64,
+    /// Damping C (N s/m^(1+beta)).
+    pub c: f64,
+    /// Stiffness exponent.
+    pub alpha: f64,
+    /// Damping exponent.
+    pub beta: f64,
+    /// `allowed` (force reversal, the paper) or `clamped`.
+    pub tension: Tension,
 }
 
 /// Exponent of the impact velocity in the Ramirez et al. (1999) damping
@@ -251,17 +283,36 @@ mod tests {
     #[test]
     fn named_laws_are_special_cases_of_the_power_law() {
         let cases = [
-            (Law::from_parts("linear", 1e4, 0.52, None, None).unwrap(), 1.0, 0.0),
-            (Law::from_parts("hertz", 1e6, 5.8, None, Some(0.25)).unwrap(), 1.5, 0.25),
-            (Law::from_parts("hertz", 1e6, 75.26, None, Some(0.5)).unwrap(), 1.5, 0.5),
-            (Law::from_parts("hertz", 1e6, 3.0, None, Some(0.3)).unwrap(), 1.5, 0.3),
+            (
+                Law::from_parts("linear", 1e4, 0.52, None, None).unwrap(),
+                1.0,
+                0.0,
+            ),
+            (
+                Law::from_parts("hertz", 1e6, 5.8, None, Some(0.25)).unwrap(),
+                1.5,
+                0.25,
+            ),
+            (
+                Law::from_parts("hertz", 1e6, 75.26, None, Some(0.5)).unwrap(),
+                1.5,
+                0.5,
+            ),
+            (
+                Law::from_parts("hertz", 1e6, 3.0, None, Some(0.3)).unwrap(),
+                1.5,
+                0.3,
+            ),
         ];
         for (law, alpha, beta) in cases {
             let p = PowerLaw::new(law.stiffness(), law.damping(), alpha, beta).unwrap();
             for &(x, v) in &[(1e-5, 0.6), (3e-5, -0.2), (1e-4, 0.0), (7e-7, 1.3)] {
                 let a = law.force(x, v);
                 let b = p.force(x, v);
-                assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-300), "{law:?} {a} {b}");
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs().max(1e-300),
+                    "{law:?} {a} {b}"
+                );
             }
         }
     }
@@ -269,7 +320,10 @@ mod tests {
     #[test]
     fn bad_parameters_name_the_field() {
         let e = Law::from_parts("linear", -1.0, 0.5, None, None).unwrap_err();
-        assert_eq!(e.to_string(), "invalid value -1 for `k`: expected a finite number > 0");
+        assert_eq!(
+            e.to_string(),
+            "invalid value -1 for `k`: expected a finite number > 0"
+        );
         let e = Law::from_parts("hertz", 1e6, 0.5, None, None).unwrap_err();
         assert!(e.to_string().contains("`beta`"), "{e}");
         let e = Law::from_parts("spring", 1e6, 0.5, None, None).unwrap_err();
@@ -300,7 +354,13 @@ mod tests {
         let h = 1e-4 / n as f64;
         let mut s = 0.0;
         for i in 0..=n {
-            let w = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+            let w = if i == 0 || i == n {
+                1.0
+            } else if i % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
             s += w * law.elastic_force(i as f64 * h);
         }
         s *= h / 3.0;

@@ -29,7 +29,11 @@ impl PowerLaw {
     /// A validated power law.
     pub fn new(k: f64, c: f64, alpha: f64, beta: f64) -> Result<Self> {
         if !(alpha.is_finite() && alpha > 0.0 && alpha <= 4.0) {
-            return Err(Error::invalid("alpha", alpha, "a stiffness exponent in (0, 4]"));
+            return Err(Error::invalid(
+                "alpha",
+                alpha,
+                "a stiffness exponent in (0, 4]",
+            ));
         }
         if !(beta.is_finite() && (0.0..=4.0).contains(&beta)) {
             return Err(Error::invalid("beta", beta, "a damping exponent in [0, 4]"));
