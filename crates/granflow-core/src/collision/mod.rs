@@ -215,6 +215,19 @@ impl<L: NormalLaw> Collision<L> {
         }
     }
 
+    /// The fixed time step `dt = t_c / n` (s) that resolves this collision's
+    /// own contact time (from the adaptive solver) with `n` steps; `n >= 2`.
+    pub fn dt_for_steps_per_contact(&self, n: f64) -> Result<f64> {
+        if !(n.is_finite() && n >= 2.0) {
+            return Err(Error::invalid("steps_per_contact", n, "a number of steps >= 2"));
+        }
+        let r = self.solve(Method::default(), false)?;
+        let tc = r.contact_time.ok_or_else(|| {
+            Error::Unreachable("the grains never separate: no contact time to divide".into())
+        })?;
+        Ok(tc / n)
+    }
+
     /// Assemble the result from the end state.
     #[allow(clippy::too_many_arguments)]
     fn finish(
@@ -229,7 +242,11 @@ impl<L: NormalLaw> Collision<L> {
         series: Option<TimeSeries>,
     ) -> CollisionResult {
         let (restitution, contact_time, remaining) = match outcome {
-            Outcome::Rebound => ((-v_end / self.v0).max(0.0), Some(t_end), self.energy(0.0, v_end)),
+            Outcome::Rebound => (
+                (-v_end / self.v0).max(0.0),
+                Some(t_end),
+                self.energy(0.0, v_end),
+            ),
             Outcome::NoRebound => (0.0, None, self.energy(x_end, v_end)),
         };
         CollisionResult {
@@ -271,6 +288,11 @@ impl Extremes {
 }
 
 /// Collide with the default adaptive method and no time series: the common call.
-pub fn collide<L: NormalLaw>(law: L, m_eff: f64, v0: f64, tension: Tension) -> Result<CollisionResult> {
+pub fn collide<L: NormalLaw>(
+    law: L,
+    m_eff: f64,
+    v0: f64,
+    tension: Tension,
+) -> Result<CollisionResult> {
     Collision::new(law, m_eff, v0, tension)?.solve(Method::default(), false)
 }
