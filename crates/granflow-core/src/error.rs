@@ -17,6 +17,20 @@ pub enum Error {
         /// The allowed values, in words.
         allowed: &'static str,
     },
+    /// A required parameter is missing.
+    MissingParameter {
+        /// User-facing parameter name.
+        name: &'static str,
+        /// What to give, in words.
+        expected: &'static str,
+    },
+    /// Parameters that exclude each other were given together.
+    ConflictingParameters {
+        /// The first parameter of the conflicting set.
+        name: &'static str,
+        /// What is allowed, in words.
+        allowed: &'static str,
+    },
     /// A calibration target that no damping coefficient reaches.
     Unreachable(String),
     /// A numerical procedure did not converge or terminate.
@@ -44,6 +58,12 @@ impl fmt::Display for Error {
                 value,
                 allowed,
             } => write!(f, "invalid value {value} for `{name}`: expected {allowed}"),
+            Error::MissingParameter { name, expected } => {
+                write!(f, "missing `{name}`: expected {expected}")
+            }
+            Error::ConflictingParameters { name, allowed } => {
+                write!(f, "conflicting `{name}`: give {allowed}")
+            }
             Error::Unreachable(msg) => write!(f, "unreachable target: {msg}"),
             Error::NoConvergence(msg) => write!(f, "no convergence: {msg}"),
             Error::NotSupported(msg) => write!(f, "not supported: {msg}"),

@@ -60,12 +60,8 @@ pub struct ResolvedLaw {
     pub calibration: Option<Calibration<Law>>,
 }
 
-fn missing(name: &'static str, allowed: &'static str) -> Error {
-    Error::InvalidParameter {
-        name,
-        value: "nothing".into(),
-        allowed,
-    }
+fn missing(name: &'static str, expected: &'static str) -> Error {
+    Error::MissingParameter { name, expected }
 }
 
 impl LawInput {
@@ -79,9 +75,8 @@ impl LawInput {
     pub fn mass_eff(&self) -> Result<f64> {
         match (self.mass_eff, self.diameter, self.density) {
             (Some(m), None, None) => positive("mass_eff", m),
-            (Some(_), _, _) => Err(Error::InvalidParameter {
+            (Some(_), _, _) => Err(Error::ConflictingParameters {
                 name: "mass_eff",
-                value: "given together with diameter/density".into(),
                 allowed: "either mass_eff or diameter and density, not both",
             }),
             (None, Some(d), Some(rho)) => Ok(material::sphere_mass(
@@ -104,10 +99,9 @@ impl LawInput {
     pub fn stiffness(&self) -> Result<f64> {
         match (self.k, self.young) {
             (Some(k), None) => positive("k", k),
-            (Some(_), Some(_)) => Err(Error::InvalidParameter {
+            (Some(_), Some(_)) => Err(Error::ConflictingParameters {
                 name: "k",
-                value: "given together with young".into(),
-                allowed: "either k or young/poisson, not both",
+                allowed: "either k or young and poisson, not both",
             }),
             (None, Some(e)) => {
                 if self.law_name() != "hertz" {
@@ -157,9 +151,8 @@ impl LawInput {
             self.restitution.is_some(),
         ];
         if given.iter().filter(|g| **g).count() > 1 {
-            return Err(Error::InvalidParameter {
+            return Err(Error::ConflictingParameters {
                 name: "c",
-                value: "given together with a or restitution".into(),
                 allowed: "at most one of c, a, restitution",
             });
         }

@@ -144,23 +144,20 @@ impl Law {
                 if let Some(a) = alpha.filter(|a| *a != 1.5) {
                     return Err(Error::invalid("alpha", a, "1.5 (or nothing) for law hertz"));
                 }
-                let beta = beta.ok_or(Error::InvalidParameter {
+                let beta = beta.ok_or(Error::MissingParameter {
                     name: "beta",
-                    value: "nothing".into(),
-                    allowed: "a damping exponent >= 0 for law hertz (0.25 or 0.5 in the paper)",
+                    expected: "a damping exponent >= 0 for law hertz (0.25 or 0.5 in the paper)",
                 })?;
                 Ok(Law::Hertz(Hertz::new(k, c, beta)?))
             }
             "power" => {
-                let alpha = alpha.ok_or(Error::InvalidParameter {
+                let alpha = alpha.ok_or(Error::MissingParameter {
                     name: "alpha",
-                    value: "nothing".into(),
-                    allowed: "a stiffness exponent > 0 for law power",
+                    expected: "a stiffness exponent > 0 for law power",
                 })?;
-                let beta = beta.ok_or(Error::InvalidParameter {
+                let beta = beta.ok_or(Error::MissingParameter {
                     name: "beta",
-                    value: "nothing".into(),
-                    allowed: "a damping exponent >= 0 for law power",
+                    expected: "a damping exponent >= 0 for law power",
                 })?;
                 Ok(Law::Power(PowerLaw::new(k, c, alpha, beta)?))
             }

@@ -1,0 +1,45 @@
+//! `granflow`: the command line of the granflow DEM simulator.
+//!
+//! * `granflow collide [law options] --v0 V [--json]` — one two-body collision.
+//! * `granflow calibrate [law options] --restitution E [--v0 V] [--json]` — damping for a target e.
+//!
+//! Bad input prints one line naming the option and exits with status 2.
+
+mod collide;
+mod error;
+
+use clap::{Parser, Subcommand};
+use error::CliError;
+
+/// granflow: DEM simulation of granular flow with linear and Hertz contact laws.
+#[derive(Parser, Debug)]
+#[command(name = "granflow", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Solve one two-body normal collision (restitution, contact time, extremes).
+    #[command(allow_negative_numbers = true)]
+    Collide(collide::CollideArgs),
+    /// Find the damping C that gives a target restitution.
+    #[command(allow_negative_numbers = true)]
+    Calibrate(collide::CalibrateArgs),
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Collide(a) => collide::collide(&a),
+        Command::Calibrate(a) => collide::calibrate_cmd(&a),
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}
