@@ -174,7 +174,9 @@ pub fn collide(args: &CollideArgs) -> Result<(), CliError> {
             ))
         }
     };
-    let result = col.solve(method, args.series.is_some()).map_err(from_core)?;
+    let result = col
+        .solve(method, args.series.is_some())
+        .map_err(from_core)?;
     if let (Some(path), Some(series)) = (&args.series, &result.series) {
         write_series(path, series)?;
     }
@@ -242,8 +244,12 @@ fn print_collision(j: &CollideJson, r: &CollisionResult, method: Method) {
     println!("effective mass     {:.6e} kg", j.m_eff);
     println!("impact velocity    {:e} m/s", j.v0);
     match method {
-        Method::Adaptive { rtol } => println!("method             adaptive Dormand-Prince 5(4), rtol {rtol:e}"),
-        Method::FixedStep { dt } => println!("method             fixed-step velocity Verlet, dt {dt:.6e} s"),
+        Method::Adaptive { rtol } => {
+            println!("method             adaptive Dormand-Prince 5(4), rtol {rtol:e}")
+        }
+        Method::FixedStep { dt } => {
+            println!("method             fixed-step velocity Verlet, dt {dt:.6e} s")
+        }
     }
     match r.outcome {
         Outcome::Rebound => println!("restitution        {:.10}", r.restitution),
@@ -258,7 +264,11 @@ fn print_collision(j: &CollideJson, r: &CollisionResult, method: Method) {
     }
     println!("max overlap        {:.6e} m", r.max_overlap);
     println!("max force          {:.6e} N", r.max_force);
-    let reversal = if r.min_force < 0.0 { " (force reversal)" } else { "" };
+    let reversal = if r.min_force < 0.0 {
+        " (force reversal)"
+    } else {
+        ""
+    };
     println!("min force          {:.6e} N{reversal}", r.min_force);
     println!("dissipated energy  {:.6e} J", r.dissipated_energy);
     println!(
@@ -267,11 +277,10 @@ fn print_collision(j: &CollideJson, r: &CollisionResult, method: Method) {
     );
 }
 
-fn write_series(
-    path: &PathBuf,
-    s: &granflow_core::collision::TimeSeries,
-) -> Result<(), CliError> {
-    let fail = |e: std::io::Error| CliError::Usage(format!("cannot write --series {}: {e}", path.display()));
+fn write_series(path: &PathBuf, s: &granflow_core::collision::TimeSeries) -> Result<(), CliError> {
+    let fail = |e: std::io::Error| {
+        CliError::Usage(format!("cannot write --series {}: {e}", path.display()))
+    };
     let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(fail)?);
     writeln!(f, "time_s,overlap_m,force_n,velocity_m_per_s").map_err(fail)?;
     for i in 0..s.time.len() {
@@ -346,7 +355,10 @@ pub fn calibrate_cmd(args: &CalibrateArgs) -> Result<(), CliError> {
     if json.velocity_independent {
         println!("impact velocity    any (e does not depend on it for this law, Eq. 6)");
     } else {
-        println!("impact velocity    {:e} m/s (e depends on it for this law)", cal.v0);
+        println!(
+            "impact velocity    {:e} m/s (e depends on it for this law)",
+            cal.v0
+        );
     }
     match cal.method {
         CalibrationMethod::ClosedForm => println!("method             closed form (Eqs. 2-3)"),

@@ -43,9 +43,10 @@ pub fn from_core(e: Error) -> CliError {
             "invalid value {value} for --{}: expected {allowed}",
             name.replace('_', "-")
         )),
-        Error::MissingParameter { name, expected } => {
-            CliError::Usage(format!("missing --{}: expected {expected}", name.replace('_', "-")))
-        }
+        Error::MissingParameter { name, expected } => CliError::Usage(format!(
+            "missing --{}: expected {expected}",
+            name.replace('_', "-")
+        )),
         Error::ConflictingParameters { name, allowed } => CliError::Usage(format!(
             "conflicting --{}: give {}",
             name.replace('_', "-"),
