@@ -71,7 +71,11 @@ pub fn calibrate<L: NormalLaw>(
     target: f64,
 ) -> Result<Calibration<L>> {
     if !(target.is_finite() && target > 0.0 && target <= 1.0) {
-        return Err(Error::invalid("restitution", target, "a restitution in (0, 1]"));
+        return Err(Error::invalid(
+            "restitution",
+            target,
+            "a restitution in (0, 1]",
+        ));
     }
     // Validates m_eff and v0.
     let probe = Collision::new(law.with_damping(0.0), m_eff, v0, tension)?;

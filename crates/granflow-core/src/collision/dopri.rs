@@ -54,20 +54,26 @@ impl<L: NormalLaw> System<'_, L> {
     /// One DOPRI5 step of length `h` from `y` with `k1 = rhs(y)`.
     /// Returns the 5th-order state, the error estimate and `rhs` at the new state.
     fn step(&mut self, y: State, k1: State, h: f64) -> (State, State, State) {
-        let at = |c: [(f64, &State); 5]| -> State {
+        // y + h * sum_j a_j k_j
+        let stage = |terms: &[(f64, State)]| -> State {
             let mut out = y;
-            for (a, k) in c {
+            for (a, k) in terms {
                 out[0] += h * a * k[0];
                 out[1] += h * a * k[1];
             }
             out
         };
-        let z = [0.0; 2];
-        let k2 = self.rhs(at([(A21, &k1), (0.0, &z), (0.0, &z), (0.0, &z), (0.0, &z)]));
-        let k3 = self.rhs(at([(A31, &k1), (A32, &k2), (0.0, &z), (0.0, &z), (0.0, &z)]));
-        let k4 = self.rhs(at([(A41, &k1), (A42, &k2), (A43, &k3), (0.0, &z), (0.0, &z)]));
-        let k5 = self.rhs(at([(A51, &k1), (A52, &k2), (A53, &k3), (A54, &k4), (0.0, &z)]));
-        let k6 = self.rhs(at([(A61, &k1), (A62, &k2), (A63, &k3), (A64, &k4), (A65, &k5)]));
+        let k2 = self.rhs(stage(&[(A21, k1)]));
+        let k3 = self.rhs(stage(&[(A31, k1), (A32, k2)]));
+        let k4 = self.rhs(stage(&[(A41, k1), (A42, k2), (A43, k3)]));
+        let k5 = self.rhs(stage(&[(A51, k1), (A52, k2), (A53, k3), (A54, k4)]));
+        let k6 = self.rhs(stage(&[
+            (A61, k1),
+            (A62, k2),
+            (A63, k3),
+            (A64, k4),
+            (A65, k5),
+        ]));
         let mut y1 = y;
         for i in 0..2 {
             y1[i] += h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
@@ -75,8 +81,8 @@ impl<L: NormalLaw> System<'_, L> {
         let k7 = self.rhs(y1);
         let mut err = [0.0; 2];
         for i in 0..2 {
-            err[i] = h
-                * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+            err[i] =
+                h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
         }
         (y1, err, k7)
     }
@@ -155,7 +161,10 @@ pub(super) fn solve<L: NormalLaw>(
     let v_scale = col.v0;
     let f_scale = col.law.elastic_force(x_scale);
     let e_floor = NO_REBOUND_RESTITUTION * NO_REBOUND_RESTITUTION * col.impact_energy();
-    let mut sys = System { col, evaluations: 0 };
+    let mut sys = System {
+        col,
+        evaluations: 0,
+    };
 
     let mut t = 0.0;
     let mut y: State = [0.0, col.v0];
@@ -165,7 +174,12 @@ pub(super) fn solve<L: NormalLaw>(
 
     // Samples of (t, x, F, v) at accepted steps and events.
     let mut samples = TimeSeries::default();
-    samples.push(t, 0.0, col.tension.apply(col.law.force(0.0, col.v0)), col.v0);
+    samples.push(
+        t,
+        0.0,
+        col.tension.apply(col.law.force(0.0, col.v0)),
+        col.v0,
+    );
 
     loop {
         if steps >= MAX_STEPS {
@@ -178,7 +192,11 @@ pub(super) fn solve<L: NormalLaw>(
         let norm = (err[0].abs() / (rtol * (x_scale + y[0].abs().max(y1[0].abs()))))
             .max(err[1].abs() / (rtol * (v_scale + y[1].abs().max(y1[1].abs()))));
         if !norm.is_finite() || norm > 1.0 {
-            let shrink = if norm.is_finite() { (0.9 * norm.powf(-0.2)).max(0.2) } else { 0.2 };
+            let shrink = if norm.is_finite() {
+                (0.9 * norm.powf(-0.2)).max(0.2)
+            } else {
+                0.2
+            };
             h *= shrink;
             continue;
         }
@@ -192,37 +210,75 @@ pub(super) fn solve<L: NormalLaw>(
             Tension::Clamped => f_scale,
         };
         let (h_used, y_new) = if ends {
-            locate(&mut sys, y, k1, |s| col.end_event(s[0], s[1]), g_scale, (0.0, g0), (h, g1))
+            locate(
+                &mut sys,
+                y,
+                k1,
+                |s| col.end_event(s[0], s[1]),
+                g_scale,
+                (0.0, g0),
+                (h, g1),
+            )
         } else {
             (h, y1)
         };
 
         // Maximum overlap (velocity through zero) inside the step.
         if y[1] > 0.0 && y_new[1] <= 0.0 {
-            let (hv, yv) =
-                locate(&mut sys, y, k1, |s| s[1], v_scale, (0.0, y[1]), (h_used, y_new[1]));
+            let (hv, yv) = locate(
+                &mut sys,
+                y,
+                k1,
+                |s| s[1],
+                v_scale,
+                (0.0, y[1]),
+                (h_used, y_new[1]),
+            );
             samples.push(t + hv, yv[0], col.force(yv[0], yv[1]), yv[1]);
         }
 
         t += h_used;
         let f_new = if ends {
             // The end state: the force just before separation.
-            col.tension.apply(col.law.force(y_new[0].max(0.0), y_new[1]))
+            col.tension
+                .apply(col.law.force(y_new[0].max(0.0), y_new[1]))
         } else {
             col.force(y_new[0], y_new[1])
         };
         samples.push(t, y_new[0].max(0.0), f_new, y_new[1]);
 
         if ends {
-            return Ok(finish(col, Outcome::Rebound, y_new, t, samples, steps, sys.evaluations, record));
+            return Ok(finish(
+                col,
+                Outcome::Rebound,
+                y_new,
+                t,
+                samples,
+                steps,
+                sys.evaluations,
+                record,
+            ));
         }
         if col.energy(y_new[0], y_new[1]) < e_floor {
-            return Ok(finish(col, Outcome::NoRebound, y_new, t, samples, steps, sys.evaluations, record));
+            return Ok(finish(
+                col,
+                Outcome::NoRebound,
+                y_new,
+                t,
+                samples,
+                steps,
+                sys.evaluations,
+                record,
+            ));
         }
 
         y = y_new;
         k1 = k7;
-        h *= if norm == 0.0 { 5.0 } else { (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0) };
+        h *= if norm == 0.0 {
+            5.0
+        } else {
+            (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0)
+        };
     }
 }
 
@@ -242,8 +298,12 @@ fn finish<L: NormalLaw>(
         ext.update(*x, *f);
     }
     let (i_max, i_min) = argmax_argmin(&samples.force);
-    ext.max_force = ext.max_force.max(parabolic_extremum(&samples.time, &samples.force, i_max));
-    ext.min_force = ext.min_force.min(parabolic_extremum(&samples.time, &samples.force, i_min));
+    ext.max_force = ext
+        .max_force
+        .max(parabolic_extremum(&samples.time, &samples.force, i_max));
+    ext.min_force = ext
+        .min_force
+        .min(parabolic_extremum(&samples.time, &samples.force, i_min));
     col.finish(
         outcome,
         y[1],

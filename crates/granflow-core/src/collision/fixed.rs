@@ -15,7 +15,11 @@ use crate::integrate::{drift, kick};
 
 const MAX_STEPS: u64 = 100_000_000;
 
-pub(super) fn solve<L: NormalLaw>(col: &Collision<L>, dt: f64, record: bool) -> Result<CollisionResult> {
+pub(super) fn solve<L: NormalLaw>(
+    col: &Collision<L>,
+    dt: f64,
+    record: bool,
+) -> Result<CollisionResult> {
     let half_dt = 0.5 * dt;
     let e_floor = NO_REBOUND_RESTITUTION * NO_REBOUND_RESTITUTION * col.impact_energy();
     let (mut x, mut v, mut a) = (0.0, col.v0, 0.0);
@@ -30,7 +34,11 @@ pub(super) fn solve<L: NormalLaw>(col: &Collision<L>, dt: f64, record: bool) -> 
         }
         let v_half = kick(v, a, half_dt);
         x = drift(x, v_half, dt);
-        let raw = if x > 0.0 { col.law.force(x, v_half) } else { 0.0 };
+        let raw = if x > 0.0 {
+            col.law.force(x, v_half)
+        } else {
+            0.0
+        };
         let separated = x <= 0.0 || (col.tension == Tension::Clamped && raw <= 0.0);
         let f = if x > 0.0 { col.tension.apply(raw) } else { 0.0 };
         a = -f / col.m_eff;
