@@ -55,7 +55,7 @@ pub fn damping_from_a(a: f64, k: f64) -> f64 {
 /// ```
 /// use granflow_core::contact::material::rayleigh_time;
 /// let t = rayleigh_time(0.005, 920.0, 9.1e9, 0.28);
-/// assert!((t - 9.79e-6).abs() < 0.01e-6, "{t}");
+/// assert!((t - 8.641e-6).abs() < 0.001e-6, "{t}");
 /// ```
 pub fn rayleigh_time(radius: f64, density: f64, young: f64, poisson: f64) -> f64 {
     let shear_modulus = young / (2.0 * (1.0 + poisson));

@@ -1,0 +1,163 @@
+//! The Python exception hierarchy of granflow and the mapping of core errors
+//! onto it.
+//!
+//! | core error | Python exception | also a |
+//! |---|---|---|
+//! | invalid, missing or conflicting parameter | `granflow.ParameterError` | `ValueError` |
+//! | `Unreachable` (no damping reaches the target, no contact time) | `granflow.UnreachableError` | `ValueError` |
+//! | `NoConvergence` | `granflow.NoConvergenceError` | `RuntimeError` |
+//! | `NotSupported` | `granflow.NotSupportedError` | `NotImplementedError` |
+//!
+//! All four derive from `granflow.GranflowError`. An unreachable target is a
+//! `ValueError` because it is the parameters that ask for the impossible (an
+//! overdamped law has no contact time); a solver that fails to converge on
+//! valid input is a `RuntimeError`. The message is always the core error's
+//! `Display` text, which names the parameter.
+
+use granflow_core::Error;
+use pyo3::exceptions::{PyException, PyNotImplementedError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+/// The exception classes, created once per interpreter.
+pub struct Exceptions {
+    /// `granflow.GranflowError(Exception)`.
+    pub base: Py<PyType>,
+    /// `granflow.ParameterError(GranflowError, ValueError)`.
+    pub parameter: Py<PyType>,
+    /// `granflow.UnreachableError(GranflowError, ValueError)`.
+    pub unreachable: Py<PyType>,
+    /// `granflow.NoConvergenceError(GranflowError, RuntimeError)`.
+    pub no_convergence: Py<PyType>,
+    /// `granflow.NotSupportedError(GranflowError, NotImplementedError)`.
+    pub not_supported: Py<PyType>,
+}
+
+static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
+
+fn new_class<'py>(
+    py: Python<'py>,
+    name: &str,
+    bases: Bound<'py, PyTuple>,
+    doc: &str,
+) -> PyResult<Py<PyType>> {
+    let ns = PyDict::new(py);
+    ns.set_item("__module__", "granflow")?;
+    ns.set_item("__doc__", doc)?;
+    let class = py.get_type::<PyType>().call1((name, bases, ns))?;
+    Ok(class.cast_into::<PyType>()?.unbind())
+}
+
+fn create(py: Python<'_>) -> PyResult<Exceptions> {
+    let base = new_class(
+        py,
+        "GranflowError",
+        PyTuple::new(py, [py.get_type::<PyException>()])?,
+        "Base class of every error raised by granflow.",
+    )?;
+    let with = |name: &str, other: Bound<'_, PyType>, doc: &str| {
+        new_class(
+            py,
+            name,
+            PyTuple::new(py, [base.bind(py).clone(), other])?,
+            doc,
+        )
+    };
+    Ok(Exceptions {
+        parameter: with(
+            "ParameterError",
+            py.get_type::<PyValueError>(),
+            "A parameter is invalid, missing or conflicts with another; the message names it.",
+        )?,
+        unreachable: with(
+            "UnreachableError",
+            py.get_type::<PyValueError>(),
+            "The parameters ask for something no solution has (e.g. a restitution no damping gives).",
+        )?,
+        no_convergence: with(
+            "NoConvergenceError",
+            py.get_type::<PyRuntimeError>(),
+            "A numerical procedure did not converge on valid input.",
+        )?,
+        not_supported: with(
+            "NotSupportedError",
+            py.get_type::<PyNotImplementedError>(),
+            "A feature of the interface that is not implemented yet.",
+        )?,
+        base,
+    })
+}
+
+/// The exception classes (created on first use).
+pub fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
+    EXCEPTIONS.get_or_try_init(py, || create(py))
+}
+
+/// Convert a core error into the matching Python exception.
+pub fn to_py_err(e: Error) -> PyErr {
+    Python::attach(|py| {
+        let classes = match exceptions(py) {
+            Ok(c) => c,
+            Err(err) => return err,
+        };
+        let class = match e {
+            Error::Unreachable(_) => &classes.unreachable,
+            Error::NoConvergence(_) => &classes.no_convergence,
+            Error::NotSupported(_) => &classes.not_supported,
+            // Invalid, missing and conflicting parameters.
+            _ => &classes.parameter,
+        };
+        PyErr::from_type(class.bind(py).clone(), e.to_string())
+    })
+}
+
+/// Extension to turn a core `Result` into a `PyResult`.
+pub trait IntoPyResult<T> {
+    /// Map the error with [`to_py_err`].
+    fn py(self) -> PyResult<T>;
+}
+
+impl<T> IntoPyResult<T> for granflow_core::Result<T> {
+    fn py(self) -> PyResult<T> {
+        self.map_err(to_py_err)
+    }
+}
+
+/// Register the exception classes in the module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    let c = exceptions(py)?;
+    m.add("GranflowError", c.base.bind(py))?;
+    m.add("ParameterError", c.parameter.bind(py))?;
+    m.add("UnreachableError", c.unreachable.bind(py))?;
+    m.add("NoConvergenceError", c.no_convergence.bind(py))?;
+    m.add("NotSupportedError", c.not_supported.bind(py))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn core_errors_become_value_and_runtime_errors() {
+        Python::initialize();
+        Python::attach(|py| {
+            let e = to_py_err(Error::invalid("k", -1.0, "a finite number > 0"));
+            assert!(e.is_instance_of::<PyValueError>(py));
+            assert_eq!(
+                e.value(py).to_string(),
+                "invalid value -1 for `k`: expected a finite number > 0"
+            );
+            let base = exceptions(py).unwrap().base.bind(py).clone();
+            assert!(e.value(py).is_instance(&base).unwrap());
+            let e = to_py_err(Error::Unreachable("no C".into()));
+            assert!(e.is_instance_of::<PyValueError>(py));
+            let e = to_py_err(Error::NoConvergence("stuck".into()));
+            assert!(e.is_instance_of::<PyRuntimeError>(py));
+            assert!(!e.is_instance_of::<PyValueError>(py));
+            assert_eq!(e.value(py).to_string(), "no convergence: stuck");
+        });
+    }
+}

@@ -1,0 +1,66 @@
+"""granflow: DEM simulation of granular flow with interchangeable contact laws.
+
+The two-body collision lab of Ji & Shen (2006)::
+
+    >>> import granflow
+    >>> r = granflow.collide(law="linear", k=1e4, c=0.52, diameter=0.01, density=1000, v0=0.6)
+    >>> round(r.restitution, 3)
+    0.599
+    >>> cal = granflow.calibrate(law="hertz", k=1e6, beta=0.25, restitution=0.6,
+    ...                          diameter=0.01, density=1000)
+    >>> round(cal.c, 2)
+    5.81
+
+Law options are the same everywhere (Python, CLI, TOML): ``law`` ("linear",
+"hertz", "power"), ``k``, ``c`` (or ``a`` or ``restitution``), ``alpha``,
+``beta``, ``young``/``poisson``, ``mass_eff`` or ``diameter``/``density``, and
+``tension`` ("allowed" or "clamped"). SI units throughout.
+
+Errors: bad parameters raise :class:`ParameterError` (a ``ValueError``) whose
+message names the parameter; targets that no parameter value reaches raise
+:class:`UnreachableError` (a ``ValueError``); a solver that fails on valid input
+raises :class:`NoConvergenceError` (a ``RuntimeError``). All derive from
+:class:`GranflowError`.
+"""
+
+from ._native import (
+    Calibration,
+    CollisionResult,
+    GranflowError,
+    NoConvergenceError,
+    NotSupportedError,
+    ParameterError,
+    UnreachableError,
+    __version__,
+    bridges_ice,
+    calibrate,
+    collide,
+    contact_time,
+    hertz_stiffness,
+    linear_damping,
+    ramirez_series,
+    ramirez_v_star,
+    rayleigh_time,
+    sphere_mass,
+)
+
+__all__ = [
+    "Calibration",
+    "CollisionResult",
+    "GranflowError",
+    "NoConvergenceError",
+    "NotSupportedError",
+    "ParameterError",
+    "UnreachableError",
+    "__version__",
+    "bridges_ice",
+    "calibrate",
+    "collide",
+    "contact_time",
+    "hertz_stiffness",
+    "linear_damping",
+    "ramirez_series",
+    "ramirez_v_star",
+    "rayleigh_time",
+    "sphere_mass",
+]
