@@ -13,7 +13,11 @@ fn granflow(args: &[&str]) -> Output {
 
 fn json(args: &[&str]) -> serde_json::Value {
     let out = granflow(args);
-    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
 }
 
@@ -27,8 +31,19 @@ fn with_paper<'a>(args: &[&'a str]) -> Vec<&'a str> {
 
 #[test]
 fn collide_json_has_the_contract_fields() {
-    let j = json(&with_paper(&["collide", "--law", "hertz", "--k", "1e6", "--beta", "0.5", "--c", "75.26", "--v0", "0.6", "--json"]));
-    for key in ["restitution", "contact_time", "max_overlap", "max_force", "min_force", "dissipated_energy", "law"] {
+    let j = json(&with_paper(&[
+        "collide", "--law", "hertz", "--k", "1e6", "--beta", "0.5", "--c", "75.26", "--v0", "0.6",
+        "--json",
+    ]));
+    for key in [
+        "restitution",
+        "contact_time",
+        "max_overlap",
+        "max_force",
+        "min_force",
+        "dissipated_energy",
+        "law",
+    ] {
         assert!(j.get(key).is_some(), "missing {key}: {j}");
     }
     assert_eq!(j["law"]["name"], "hertz");
@@ -41,10 +56,30 @@ fn collide_json_has_the_contract_fields() {
 
 #[test]
 fn calibrate_reproduces_table1_through_the_cli() {
-    let j = json(&with_paper(&["calibrate", "--law", "linear", "--k", "1e4", "--restitution", "0.6", "--json"]));
+    let j = json(&with_paper(&[
+        "calibrate",
+        "--law",
+        "linear",
+        "--k",
+        "1e4",
+        "--restitution",
+        "0.6",
+        "--json",
+    ]));
     assert!((j["c"].as_f64().unwrap() - 0.52).abs() < 0.005);
     assert_eq!(j["method"], "closed_form");
-    let j = json(&with_paper(&["calibrate", "--law", "hertz", "--k", "1e6", "--beta", "0.25", "--restitution", "0.4", "--json"]));
+    let j = json(&with_paper(&[
+        "calibrate",
+        "--law",
+        "hertz",
+        "--k",
+        "1e6",
+        "--beta",
+        "0.25",
+        "--restitution",
+        "0.4",
+        "--json",
+    ]));
     assert!((j["c"].as_f64().unwrap() - 10.13).abs() < 0.005);
     assert_eq!(j["method"], "root_finding");
     assert_eq!(j["velocity_independent"], true);
@@ -53,7 +88,20 @@ fn calibrate_reproduces_table1_through_the_cli() {
 
 #[test]
 fn collide_with_a_restitution_target_calibrates_first() {
-    let j = json(&with_paper(&["collide", "--law", "hertz", "--k", "1e6", "--beta", "0.5", "--restitution", "0.1", "--v0", "0.6", "--json"]));
+    let j = json(&with_paper(&[
+        "collide",
+        "--law",
+        "hertz",
+        "--k",
+        "1e6",
+        "--beta",
+        "0.5",
+        "--restitution",
+        "0.1",
+        "--v0",
+        "0.6",
+        "--json",
+    ]));
     assert!((j["restitution"].as_f64().unwrap() - 0.1).abs() < 1e-9);
     assert!(j["calibrated_c"].as_f64().unwrap() > 300.0);
 }
@@ -64,7 +112,22 @@ fn fixed_step_and_series_output() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("series.csv");
     let csv_s = csv.to_str().unwrap();
-    let j = json(&with_paper(&["collide", "--k", "1e4", "--c", "0.52", "--v0", "0.6", "--method", "fixed", "--steps-per-contact", "50", "--series", csv_s, "--json"]));
+    let j = json(&with_paper(&[
+        "collide",
+        "--k",
+        "1e4",
+        "--c",
+        "0.52",
+        "--v0",
+        "0.6",
+        "--method",
+        "fixed",
+        "--steps-per-contact",
+        "50",
+        "--series",
+        csv_s,
+        "--json",
+    ]));
     assert_eq!(j["method"], "fixed");
     let dt = j["dt"].as_f64().unwrap();
     assert!((dt - 5.150090618e-4 / 50.0).abs() < 1e-12, "{dt}");
@@ -77,7 +140,9 @@ fn fixed_step_and_series_output() {
 
 #[test]
 fn overdamped_collision_reports_no_rebound() {
-    let j = json(&with_paper(&["collide", "--k", "1e4", "--c", "100", "--v0", "0.6", "--json"]));
+    let j = json(&with_paper(&[
+        "collide", "--k", "1e4", "--c", "100", "--v0", "0.6", "--json",
+    ]));
     assert_eq!(j["outcome"], "no_rebound");
     assert_eq!(j["restitution"], 0.0);
     assert!(j["contact_time"].is_null());

@@ -219,7 +219,11 @@ impl<L: NormalLaw> Collision<L> {
     /// own contact time (from the adaptive solver) with `n` steps; `n >= 2`.
     pub fn dt_for_steps_per_contact(&self, n: f64) -> Result<f64> {
         if !(n.is_finite() && n >= 2.0) {
-            return Err(Error::invalid("steps_per_contact", n, "a number of steps >= 2"));
+            return Err(Error::invalid(
+                "steps_per_contact",
+                n,
+                "a number of steps >= 2",
+            ));
         }
         let r = self.solve(Method::default(), false)?;
         let tc = r.contact_time.ok_or_else(|| {
