@@ -4,6 +4,9 @@
 //! the two-body collision solver ([`collision`]), damping calibration and
 //! contact times ([`calibrate`]), the shared time integrator ([`integrate`]),
 //! and reference models the code is checked against ([`reference`]).
+//! The sheared-box engine ([`engine`]) builds on the Lees–Edwards box ([`domain`]),
+//! the particle store ([`particles`]), neighbour lists ([`neighbor`]),
+//! packings and size distributions ([`scene`]) and measurements ([`measure`]).
 //!
 //! Conventions follow Ji & Shen (2006), *Effect of contact force models on
 //! granular flow dynamics*, J. Eng. Mech. 132(11):1252; SI units throughout.
@@ -11,8 +14,14 @@
 pub mod calibrate;
 pub mod collision;
 pub mod contact;
+pub mod domain;
+pub mod engine;
 pub mod error;
 pub mod integrate;
+pub mod measure;
+pub mod neighbor;
+pub mod particles;
 pub mod reference;
+pub mod scene;
 
 pub use error::{Error, Result};

@@ -28,7 +28,7 @@ pub fn effective_mass(m_i: f64, m_j: f64) -> f64 {
 ///
 /// ```
 /// use granflow_core::contact::material::hertz_stiffness;
-/// let (e, nu, r) = (9.1e9, 0.28, 0.005);
+/// let (e, nu, r): (f64, f64, f64) = (9.1e9, 0.28, 0.005);
 /// let eq4 = 2f64.sqrt() / 3.0 * e * r.sqrt() / (1.0 - nu * nu);
 /// assert!((hertz_stiffness(e, nu, r / 2.0) - eq4).abs() < 1e-6 * eq4);
 /// ```

@@ -214,7 +214,7 @@ pub struct LawDescription {
 /// use granflow_core::contact::velocity_exponent;
 /// assert_eq!(velocity_exponent(1.0, 0.0), 0.0);   // linear
 /// assert_eq!(velocity_exponent(1.5, 0.25), 0.0);  // Hertz, beta = 1/4
-/// assert!((velocity_exponent(1.5, 0.5) - 0.4).abs() < 1e-15); // beta = 1/2
+/// assert!((velocity_exponent(1.5, 0.5) - 0.2).abs() < 1e-15); // beta = 1/2
 /// ```
 pub fn velocity_exponent(alpha: f64, beta: f64) -> f64 {
     2.0 * (beta - alpha) / (1.0 + alpha) + 1.0

@@ -1,0 +1,1421 @@
+//! The sheared-box DEM engine: simple shear of polydisperse frictionless
+//! spheres in a Lees–Edwards periodic box (DESIGN.md §1.4–1.5; Ji & Shen 2006,
+//! section "Granular flow dynamics").
+//!
+//! # One step (velocity Verlet, [`crate::integrate`])
+//! ```text
+//! v(n+1/2) = v(n) + a(n) dt/2 ;  x(n+1) = x(n) + v(n+1/2) dt ;  periodize (LE shift, velocity jump)
+//! [rebuild the Verlet list if the displacement bound exceeds the skin]
+//! F(n+1) = sum over listed pairs of F(x_ij, xdot_ij) n_ij, xdot from v(n+1/2)
+//! v(n+1) = v(n+1/2) + F(n+1)/m dt/2
+//! ```
+//! The mean flow lives in the particle velocities (no SLLOD term), as LAMMPS
+//! `fix deform ... remap v` does; the image offset is `delta = gdot Ly t`.
+//!
+//! # Parallel determinism
+//! The Verlet list is a half list. The pair loop writes each pair's force on
+//! its first particle into `f_pair[p]` (pairs are independent), and a second
+//! loop gathers, for each particle, `sum_{p: i first} f_pair[p] - sum_{p: i second} f_pair[p]`
+//! in a fixed order (rows sorted by j, incidence lists sorted by pair index).
+//! Every floating-point operation therefore happens in the same order for any
+//! number of threads; rayon only distributes fixed-size chunks
+//! ([`PARTICLE_CHUNK`], [`PAIR_CHUNK`]), and reductions (max displacement,
+//! max overlap, counts) are order independent. With one thread the same
+//! chunk functions run in a plain loop. Each pair force is computed once
+//! (half list), at the price of one extra pass over `f_pair`.
+//!
+//! # Safety checks
+//! A non-finite position or velocity, or an overlap above
+//! [`MAX_OVERLAP_OVER_RADIUS`] of the smaller radius, stops the run with
+//! [`Error::NoConvergence`] naming the step, strain, particles and overlap.
+//!
+//! # Time step and its stability limit
+//! See [`TimeStep`] for the choices. [`SimulationSpec::validate`] rejects a
+//! `dt` above `t_s / STABILITY_FRACTION` with `t_s = pi sqrt(m_min / k_eff)`
+//! the undamped contact time of the two smallest grains with the law's
+//! stiffness `k_eff = alpha K x_s^(alpha-1)` at the overlap
+//! `x_s = STABILITY_OVERLAP_OVER_D * D` (0.1 D: jammed states at phi = 0.65
+//! reach maximum overlaps of a few per cent of D), or with a damping
+//! rate `C x_s^beta dt / m_min > 1`. Velocity Verlet on one oscillator is
+//! stable for `omega dt < 2`, i.e. `dt < 0.64 t_s`; the factor 5 leaves room
+//! for the stiffer collective modes of a particle with several contacts
+//! (Gershgorin: `omega_max <= sqrt(z) omega_pair`, `z <= 6` on average).
+
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::calibrate;
+use crate::contact::{material, Law, NormalLaw, Tension};
+use crate::domain::LeesEdwards;
+use crate::error::{Error, Result};
+use crate::measure::{self, Estimate, Sample, Stress};
+use crate::neighbor::{Ended, NeighborList, NO_CONTACT};
+use crate::particles::Particles;
+use crate::scene::{self, PackingOptions, PackingReport, Rng, SizeDistribution};
+
+/// Particles per parallel chunk (fixed, so results do not depend on threads).
+pub const PARTICLE_CHUNK: usize = 128;
+/// Pairs per parallel chunk.
+pub const PAIR_CHUNK: usize = 512;
+/// A run stops when an overlap exceeds this fraction of the smaller radius.
+pub const MAX_OVERLAP_OVER_RADIUS: f64 = 0.5;
+/// Overlap (fraction of D) at which the stability limit of `dt` is evaluated.
+pub const STABILITY_OVERLAP_OVER_D: f64 = 0.1;
+/// `dt` must not exceed the stability contact time divided by this.
+pub const STABILITY_FRACTION: f64 = 5.0;
+/// Impact velocity (m/s) of the paper's Table 1, used to define the
+/// restitution of a non-linear law's linear-equivalent contact time.
+pub const REFERENCE_IMPACT_VELOCITY: f64 = 0.6;
+
+/// How the time step is chosen (DESIGN.md §1.3).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeStep {
+    /// A fixed step in seconds.
+    Seconds(f64),
+    /// `dt = t_c^L / fraction` with `t_c^L = pi / (omega_0 sqrt(1 - zeta^2))`
+    /// the binary contact time of the linear-equivalent law for the mean pair
+    /// (paper: fraction 50, the same dt for all three laws):
+    /// * law `linear`, `restitution: None`: the law's own K and C;
+    /// * otherwise K = `reference_stiffness` and C from Eqs. 2–3 for the
+    ///   restitution given, or (None) for the restitution of the actual law
+    ///   for the mean pair at [`REFERENCE_IMPACT_VELOCITY`].
+    LinearContactFraction {
+        /// `t_c / dt`, > 0.
+        fraction: f64,
+        /// Restitution of the linear-equivalent law.
+        restitution: Option<f64>,
+    },
+    /// `dt = t_c / fraction` with `t_c` the contact time of the law in use for
+    /// the mean pair at `impact_velocity` (m/s; None: `gdot D`), from the
+    /// adaptive collision solver.
+    LawContactFraction {
+        /// `t_c / dt`, > 0.
+        fraction: f64,
+        /// Impact velocity (m/s).
+        impact_velocity: Option<f64>,
+    },
+}
+
+/// Everything that defines a sheared-box run, in core types (SI units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationSpec {
+    /// Grain diameter distribution; its mean is the unit D.
+    pub diameter: SizeDistribution,
+    /// Grain density rho (kg/m^3).
+    pub density: f64,
+    /// Normal contact law (constant K and C for every pair, as in the paper).
+    pub law: Law,
+    /// Force reversal allowed (paper) or clamped.
+    pub tension: Tension,
+    /// Box sides in mean diameters `[nx, ny, nz]` (x flow, y gradient, z neutral).
+    pub box_size: [f64; 3],
+    /// Solid fraction phi in (0, 0.74).
+    pub solid_fraction: f64,
+    /// Dimensionless shear rate `S = gdot sqrt(rho D^3 / K_ref)`, >= 0.
+    pub shear_rate: f64,
+    /// Reference stiffness K_ref (N/m) of S (paper: 1e4 for all laws).
+    pub reference_stiffness: f64,
+    /// Time step.
+    pub dt: TimeStep,
+    /// Target strain of [`Simulation::run`] (paper: 50).
+    pub strain: f64,
+    /// Seed of the packing and velocity fluctuations.
+    pub seed: u64,
+    /// Steps between samples of the time series.
+    pub sample_interval: u64,
+    /// Track contact birth steps to measure contact durations.
+    pub track_contact_durations: bool,
+    /// Verlet skin as a fraction of D.
+    pub skin: f64,
+    /// Initial velocity fluctuation: standard deviation per component in
+    /// units of `gdot D`.
+    pub fluctuation: f64,
+    /// Packing generator settings.
+    pub packing: PackingOptions,
+}
+
+impl SimulationSpec {
+    /// The paper's scene with `law`: D = 1 cm uniform in [0.9 D, 1.1 D],
+    /// rho = 1000 kg/m^3, box 10 D, phi = 0.6, S = 0.01, K_ref = 1e4 N/m,
+    /// dt = t_c^L / 50, strain 50, contact durations tracked, skin 0.2 D,
+    /// initial fluctuations 0.1 gdot D, a sample every 100 steps.
+    pub fn paper(law: Law) -> Self {
+        SimulationSpec {
+            diameter: SizeDistribution::paper(0.01),
+            density: 1000.0,
+            law,
+            tension: Tension::Allowed,
+            box_size: [10.0; 3],
+            solid_fraction: 0.6,
+            shear_rate: 0.01,
+            reference_stiffness: 1.0e4,
+            dt: TimeStep::LinearContactFraction {
+                fraction: 50.0,
+                restitution: None,
+            },
+            strain: 50.0,
+            seed: 1,
+            sample_interval: 100,
+            track_contact_durations: true,
+            skin: 0.2,
+            fluctuation: 0.1,
+            packing: PackingOptions::default(),
+        }
+    }
+
+    /// Check every field and derive the run parameters; errors name the field.
+    pub fn validate(&self) -> Result<RunParameters> {
+        use crate::error::{non_negative, positive};
+        self.diameter.validate()?;
+        let rho = positive("density", self.density)?;
+        let k_ref = positive("reference_stiffness", self.reference_stiffness)?;
+        let phi = self.solid_fraction;
+        if !(phi.is_finite() && phi > 0.0 && phi < 0.74) {
+            return Err(Error::invalid(
+                "solid_fraction",
+                phi,
+                "a solid fraction in (0, 0.74)",
+            ));
+        }
+        let s = non_negative("shear_rate", self.shear_rate)?;
+        non_negative("strain", self.strain)?;
+        if self.sample_interval == 0 {
+            return Err(Error::invalid("sample_interval", 0.0, "at least 1 step"));
+        }
+        if !(self.skin.is_finite() && self.skin > 0.0 && self.skin <= 1.0) {
+            return Err(Error::invalid(
+                "skin",
+                self.skin,
+                "a fraction of D in (0, 1]",
+            ));
+        }
+        non_negative("fluctuation", self.fluctuation)?;
+        if !(self.packing.overlap_tolerance.is_finite() && self.packing.overlap_tolerance > 0.0) {
+            return Err(Error::invalid(
+                "packing.overlap_tolerance",
+                self.packing.overlap_tolerance,
+                "a fraction of D > 0",
+            ));
+        }
+        let d = self.diameter.mean();
+        let d_max = self.diameter.max();
+        let min_side = 2.0 * (d_max + self.skin * d) / d;
+        for &b in &self.box_size {
+            if !(b.is_finite() && b >= min_side) {
+                return Err(Error::InvalidParameter {
+                    name: "box_size",
+                    value: format!("{:?}", self.box_size),
+                    allowed: "sides (in mean diameters) of at least 2 (D_max/D + skin)",
+                });
+            }
+        }
+        let box_length = [
+            self.box_size[0] * d,
+            self.box_size[1] * d,
+            self.box_size[2] * d,
+        ];
+        let volume = box_length[0] * box_length[1] * box_length[2];
+        let grain_volume = std::f64::consts::PI / 6.0 * self.diameter.mean_cube();
+        let n = (phi * volume / grain_volume).round();
+        if !(2.0..1.0e9).contains(&n) {
+            return Err(Error::InvalidParameter {
+                name: "box_size",
+                value: format!("{:?} ({} particles)", self.box_size, n),
+                allowed: "a box holding between 2 and 1e9 particles at this solid fraction",
+            });
+        }
+        let n_particles = n as usize;
+        let gdot = s * (k_ref / (rho * d * d * d)).sqrt();
+        let m_mean = material::sphere_mass(d, rho);
+        let m_eff_mean = 0.5 * m_mean;
+        let m_eff_min = 0.5 * material::sphere_mass(self.diameter.min(), rho);
+
+        // Linear-equivalent contact time.
+        let (k_lin, c_lin) = match (&self.law, self.dt) {
+            (
+                Law::Linear(l),
+                TimeStep::LinearContactFraction {
+                    restitution: None, ..
+                },
+            ) => (l.k, l.c),
+            (Law::Linear(l), TimeStep::Seconds(_) | TimeStep::LawContactFraction { .. }) => {
+                (l.k, l.c)
+            }
+            (
+                _,
+                TimeStep::LinearContactFraction {
+                    restitution: Some(e),
+                    ..
+                },
+            ) => {
+                if !(e.is_finite() && e > 0.0 && e <= 1.0) {
+                    return Err(Error::invalid("restitution", e, "a restitution in (0, 1]"));
+                }
+                (k_ref, material::linear_damping(e, m_eff_mean, k_ref))
+            }
+            (law, _) => {
+                let e = calibrate::restitution(
+                    *law,
+                    m_eff_mean,
+                    REFERENCE_IMPACT_VELOCITY,
+                    self.tension,
+                )?;
+                if e <= 0.0 {
+                    return Err(Error::InvalidParameter {
+                        name: "c",
+                        value: format!("{}", law.damping()),
+                        allowed: "a damping for which the mean pair rebounds at 0.6 m/s",
+                    });
+                }
+                (k_ref, material::linear_damping(e, m_eff_mean, k_ref))
+            }
+        };
+        let t_c_linear = material::linear_contact_time(c_lin, m_eff_mean, k_lin).ok_or(
+            Error::InvalidParameter {
+                name: "c",
+                value: format!("{c_lin}"),
+                allowed: "an underdamped linear-equivalent law (zeta < 1)",
+            },
+        )?;
+        let dt = match self.dt {
+            TimeStep::Seconds(dt) => positive("dt", dt)?,
+            TimeStep::LinearContactFraction { fraction, .. } => {
+                t_c_linear / positive("dt", fraction)?
+            }
+            TimeStep::LawContactFraction {
+                fraction,
+                impact_velocity,
+            } => {
+                let v = impact_velocity.unwrap_or(gdot * d);
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(Error::InvalidParameter {
+                        name: "dt",
+                        value: format!("impact velocity {v} m/s"),
+                        allowed: "an impact velocity > 0 (give one when the shear rate is 0)",
+                    });
+                }
+                calibrate::contact_time(self.law, m_eff_mean, v, self.tension)?
+                    / positive("dt", fraction)?
+            }
+        };
+        // Stability limit (module docs).
+        let x_s = STABILITY_OVERLAP_OVER_D * d;
+        let alpha = self.law.alpha();
+        let k_eff = alpha * self.law.stiffness() * x_s.powf(alpha - 1.0);
+        let t_s = std::f64::consts::PI * (m_eff_min / k_eff).sqrt();
+        let dt_max = t_s / STABILITY_FRACTION;
+        let damping_rate = self.law.damping() * x_s.powf(self.law.beta()) / m_eff_min;
+        let dt_max = if damping_rate > 0.0 {
+            dt_max.min(1.0 / damping_rate)
+        } else {
+            dt_max
+        };
+        if !(dt.is_finite() && dt > 0.0 && dt <= dt_max) {
+            return Err(Error::InvalidParameter {
+                name: "dt",
+                value: format!("{dt:e} s"),
+                allowed: "a step below the stability limit t_s/5 of the law (see engine docs); smaller dt or larger contact_time_fraction",
+            });
+        }
+        Ok(RunParameters {
+            mean_diameter: d,
+            shear_rate_per_s: gdot,
+            dt,
+            dt_stability_limit: dt_max,
+            contact_time_linear: t_c_linear,
+            n_particles,
+            box_length,
+            volume,
+            mean_pair_effective_mass: m_eff_mean,
+        })
+    }
+}
+
+/// Quantities derived from a [`SimulationSpec`] by [`SimulationSpec::validate`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RunParameters {
+    /// Mean diameter D (m).
+    pub mean_diameter: f64,
+    /// Shear rate gdot (1/s), `S sqrt(K_ref / (rho D^3))`.
+    pub shear_rate_per_s: f64,
+    /// Time step (s).
+    pub dt: f64,
+    /// Largest accepted time step (s).
+    pub dt_stability_limit: f64,
+    /// Binary contact time of the linear-equivalent law for the mean pair (s).
+    pub contact_time_linear: f64,
+    /// Number of particles, `round(phi V / ((pi/6) E[D^3]))`.
+    pub n_particles: usize,
+    /// Box side lengths (m).
+    pub box_length: [f64; 3],
+    /// Box volume (m^3).
+    pub volume: f64,
+    /// Effective mass of the mean pair (kg).
+    pub mean_pair_effective_mass: f64,
+}
+
+/// One touching pair.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Contact {
+    /// First particle (`i < j`).
+    pub i: usize,
+    /// Second particle.
+    pub j: usize,
+    /// Overlap `R_i + R_j - |r_ij|` (m).
+    pub overlap: f64,
+    /// Branch vector `r_i - r_j'` (m) to the minimum image of j.
+    pub branch: [f64; 3],
+    /// Force on i from j (N); the force on j is its opposite.
+    pub force: [f64; 3],
+}
+
+/// Energies (J) of the current state.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Energy {
+    /// `sum m v^2 / 2`, laboratory frame.
+    pub kinetic: f64,
+    /// `sum_contacts K x^(alpha+1) / (alpha + 1)`.
+    pub elastic: f64,
+}
+
+/// Progress report passed to the callback of [`Simulation::run_to_strain`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Steps done.
+    pub step: u64,
+    /// Strain reached.
+    pub strain: f64,
+    /// Target strain.
+    pub target_strain: f64,
+}
+
+/// The law and its parameters, for the summary.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LawParameters {
+    /// `linear`, `hertz` or `power`.
+    pub name: &'static str,
+    /// Stiffness K (N/m^alpha).
+    pub k: f64,
+    /// Damping C (N s/m^(1+beta)).
+    pub c: f64,
+    /// Stiffness exponent.
+    pub alpha: f64,
+    /// Damping exponent.
+    pub beta: f64,
+    /// `allowed` or `clamped`.
+    pub tension: &'static str,
+}
+
+/// Steady-state results, inputs and cost of a run (DESIGN.md §2.4), as written
+/// to `summary.json`. Stresses are dimensionless, `tau* = tau / (rho D^2 gdot^2)`,
+/// in the paper's sign convention ([`crate::measure`]); each is a steady mean
+/// with its block-averaging standard error.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// tau*_xx.
+    pub tau_xx: Estimate,
+    /// Kinetic part of tau*_xx.
+    pub tau_xx_kinetic: Estimate,
+    /// Contact part of tau*_xx.
+    pub tau_xx_contact: Estimate,
+    /// tau*_yy.
+    pub tau_yy: Estimate,
+    /// Kinetic part of tau*_yy.
+    pub tau_yy_kinetic: Estimate,
+    /// Contact part of tau*_yy.
+    pub tau_yy_contact: Estimate,
+    /// tau*_zz.
+    pub tau_zz: Estimate,
+    /// Kinetic part of tau*_zz.
+    pub tau_zz_kinetic: Estimate,
+    /// Contact part of tau*_zz.
+    pub tau_zz_contact: Estimate,
+    /// tau*_xy.
+    pub tau_xy: Estimate,
+    /// Kinetic part of tau*_xy.
+    pub tau_xy_kinetic: Estimate,
+    /// Contact part of tau*_xy.
+    pub tau_xy_contact: Estimate,
+    /// Coordination number `2 contacts / N`.
+    pub coordination: Estimate,
+    /// Mean duration of contacts completed in the steady window (s); None
+    /// unless contact durations were tracked.
+    pub contact_duration_s: Option<Estimate>,
+    /// The same over the linear binary contact time `contact_time_linear`.
+    pub contact_duration_over_tc: Option<Estimate>,
+    /// Contacts completed in the steady window.
+    pub completed_contacts: u64,
+    /// Inertial number `I = sqrt(phi / tau*_yy)`.
+    pub inertial_number: Estimate,
+    /// Bulk friction `mu = tau_xy / tau_yy` (ratio of means).
+    pub bulk_friction: Estimate,
+    /// Mean overlap of touching pairs over D.
+    pub mean_overlap_over_d: Estimate,
+    /// Per-sample maximum overlap over D, averaged over the steady window.
+    pub max_overlap_over_d: Estimate,
+    /// The paper's deformation estimate `h/D ~ S^2 tau*_yy`.
+    pub deformation_estimate: Estimate,
+    /// Strain at which the steady window starts (MSER-5 on tau_xy and tau_yy).
+    pub steady_start_strain: f64,
+    /// Samples in the steady window.
+    pub steady_samples: usize,
+    /// Samples in the whole series.
+    pub samples: usize,
+    /// Input: solid fraction.
+    pub solid_fraction: f64,
+    /// Input: dimensionless shear rate S.
+    pub shear_rate: f64,
+    /// Shear rate gdot (1/s).
+    pub shear_rate_per_s: f64,
+    /// Input: the contact law.
+    pub law: LawParameters,
+    /// Time step (s).
+    pub dt: f64,
+    /// Linear binary contact time of the mean pair (s).
+    pub contact_time_linear: f64,
+    /// Number of particles.
+    pub n_particles: usize,
+    /// Input: seed.
+    pub seed: u64,
+    /// Box sides (m).
+    pub box_length: [f64; 3],
+    /// Mean diameter D (m).
+    pub mean_diameter: f64,
+    /// Input: density (kg/m^3).
+    pub density: f64,
+    /// Strain reached.
+    pub strain: f64,
+    /// What the packing generator reached.
+    pub packing: PackingReport,
+    /// Cost: steps taken.
+    pub steps: u64,
+    /// Cost: wall-clock seconds spent stepping.
+    pub wall_seconds: f64,
+    /// Cost: `N steps / wall_seconds`.
+    pub particle_steps_per_second: f64,
+    /// Cost: rayon threads used.
+    pub threads: usize,
+    /// Cost: neighbour-list builds.
+    pub neighbor_rebuilds: u64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct DriftStats {
+    max_disp: f64,
+    bad: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct PairStats {
+    worst: f64,
+    worst_pair: usize,
+    ended: u64,
+    ended_steps: u64,
+}
+
+struct PairCtx<'a, L> {
+    law: L,
+    clamped: bool,
+    dom: LeesEdwards,
+    /// Positions and radius packed per particle (one 32-byte load per member).
+    xr: &'a [[f64; 4]],
+    vel: &'a [[f64; 3]],
+    step: u64,
+}
+
+/// Kick, drift, periodize and accumulate the non-affine displacement of one chunk.
+#[allow(clippy::too_many_arguments)]
+fn kick_drift_chunk(
+    dom: &LeesEdwards,
+    half_dt: f64,
+    dt: f64,
+    first: usize,
+    pos: &mut [[f64; 3]],
+    vel: &mut [[f64; 3]],
+    acc: &[[f64; 3]],
+    disp: &mut [[f64; 3]],
+    xr: &mut [[f64; 4]],
+) -> DriftStats {
+    use crate::integrate::{drift, kick};
+    let mut st = DriftStats::default();
+    let mut max2 = 0.0f64;
+    for (k, (((r, v), (a, d)), xr)) in pos
+        .iter_mut()
+        .zip(vel.iter_mut())
+        .zip(acc.iter().zip(disp.iter_mut()))
+        .zip(xr.iter_mut())
+        .enumerate()
+    {
+        let u = dom.mean_velocity(r[1]);
+        v[0] = kick(v[0], a[0], half_dt);
+        v[1] = kick(v[1], a[1], half_dt);
+        v[2] = kick(v[2], a[2], half_dt);
+        d[0] += (v[0] - u) * dt;
+        d[1] += v[1] * dt;
+        d[2] += v[2] * dt;
+        r[0] = drift(r[0], v[0], dt);
+        r[1] = drift(r[1], v[1], dt);
+        r[2] = drift(r[2], v[2], dt);
+        dom.periodize(r, v);
+        xr[0] = r[0];
+        xr[1] = r[1];
+        xr[2] = r[2];
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if d2 > max2 {
+            max2 = d2;
+        }
+        let finite = r.iter().chain(v.iter()).all(|c| c.is_finite());
+        if !finite && st.bad.is_none() {
+            st.bad = Some(first + k);
+        }
+    }
+    st.max_disp = max2.sqrt();
+    st
+}
+
+/// Pair forces of one chunk of the half list (module docs).
+fn pair_chunk<L: NormalLaw, const TRACK: bool>(
+    ctx: &PairCtx<'_, L>,
+    first: usize,
+    pairs: &[[u32; 2]],
+    f: &mut [[f64; 3]],
+    births: &mut [u64],
+) -> PairStats {
+    let mut st = PairStats::default();
+    for (k, (p, fp)) in pairs.iter().zip(f.iter_mut()).enumerate() {
+        let (i, j) = (p[0] as usize, p[1] as usize);
+        let (a, b) = (&ctx.xr[i], &ctx.xr[j]);
+        let (d, img) = ctx.dom.separation(&[a[0], a[1], a[2]], &[b[0], b[1], b[2]]);
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let (ri, rj) = (a[3], b[3]);
+        let reach = ri + rj;
+        let mut touching = false;
+        if r2 < reach * reach {
+            let dist = r2.sqrt();
+            let x = reach - dist;
+            let inv = 1.0 / dist;
+            let n = [d[0] * inv, d[1] * inv, d[2] * inv];
+            let dv = ctx.dom.relative_velocity(&ctx.vel[i], &ctx.vel[j], img);
+            let xdot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2]);
+            let raw = ctx.law.force(x, xdot);
+            let fm = if ctx.clamped { raw.max(0.0) } else { raw };
+            touching = !ctx.clamped || raw > 0.0;
+            *fp = [fm * n[0], fm * n[1], fm * n[2]];
+            // Safety check without a division on the common path.
+            if x > MAX_OVERLAP_OVER_RADIUS * ri.min(rj) || x.is_nan() {
+                let ratio = x / ri.min(rj);
+                if ratio > st.worst || ratio.is_nan() {
+                    st.worst = if ratio.is_nan() { f64::INFINITY } else { ratio };
+                    st.worst_pair = first + k;
+                }
+            }
+        } else {
+            *fp = [0.0; 3];
+        }
+        if TRACK {
+            let b = &mut births[k];
+            if touching {
+                if *b == NO_CONTACT {
+                    *b = ctx.step;
+                }
+            } else if *b != NO_CONTACT {
+                st.ended += 1;
+                st.ended_steps += ctx.step - *b;
+                *b = NO_CONTACT;
+            }
+        }
+    }
+    st
+}
+
+/// Gather the pair forces of one chunk of particles and apply the second half kick.
+#[allow(clippy::too_many_arguments)]
+fn gather_chunk(
+    first: usize,
+    half_dt: f64,
+    f_pair: &[[f64; 3]],
+    row_start: &[u32],
+    jinc_start: &[u32],
+    jinc: &[u32],
+    inv_mass: &[f64],
+    vel: &mut [[f64; 3]],
+    acc: &mut [[f64; 3]],
+) {
+    use crate::integrate::kick;
+    for (k, ((v, a), im)) in vel.iter_mut().zip(acc.iter_mut()).zip(inv_mass).enumerate() {
+        let i = first + k;
+        let mut f = [0.0f64; 3];
+        for fp in &f_pair[row_start[i] as usize..row_start[i + 1] as usize] {
+            f[0] += fp[0];
+            f[1] += fp[1];
+            f[2] += fp[2];
+        }
+        for &p in &jinc[jinc_start[i] as usize..jinc_start[i + 1] as usize] {
+            let fp = &f_pair[p as usize];
+            f[0] -= fp[0];
+            f[1] -= fp[1];
+            f[2] -= fp[2];
+        }
+        for c in 0..3 {
+            a[c] = f[c] * im;
+            v[c] = kick(v[c], a[c], half_dt);
+        }
+    }
+}
+
+/// Call `$body` with `$l` bound to the concrete law inside `$law` (one match per call).
+macro_rules! with_law {
+    ($law:expr, $l:ident => $body:expr) => {
+        match $law {
+            Law::Linear($l) => $body,
+            Law::Hertz($l) => $body,
+            Law::Power($l) => $body,
+        }
+    };
+}
+
+/// A running sheared-box simulation.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    spec: SimulationSpec,
+    run: RunParameters,
+    particles: Particles,
+    domain: LeesEdwards,
+    nl: NeighborList,
+    xr: Vec<[f64; 4]>,
+    f_pair: Vec<[f64; 3]>,
+    drift_stats: Vec<DriftStats>,
+    pair_stats: Vec<PairStats>,
+    step: u64,
+    samples: Vec<Sample>,
+    ended: Ended,
+    packing: PackingReport,
+    wall_seconds: f64,
+    threads: usize,
+}
+
+impl Simulation {
+    /// Validate `spec`, generate the packing and the initial shear velocities,
+    /// build the neighbour list and evaluate the initial forces.
+    pub fn new(spec: SimulationSpec) -> Result<Simulation> {
+        let run = spec.validate()?;
+        let mut rng = Rng::new(spec.seed);
+        let d = run.mean_diameter;
+        let mut diam = spec.diameter.sample(run.n_particles, &mut rng);
+        let solid: f64 = diam
+            .iter()
+            .map(|x| std::f64::consts::PI / 6.0 * x * x * x)
+            .sum();
+        let scale = (spec.solid_fraction * run.volume / solid).cbrt();
+        diam.iter_mut().for_each(|x| *x *= scale);
+        let (pos, mut packing) =
+            scene::random_packing(run.box_length, &diam, d, spec.packing, &mut rng)?;
+        packing.diameter_scale = scale;
+        let radius: Vec<f64> = diam.iter().map(|x| 0.5 * x).collect();
+        let r_max = radius.iter().cloned().fold(0.0, f64::max);
+        let mut particles = Particles::new(pos, radius, spec.density);
+        let domain = LeesEdwards::new(run.box_length, run.shear_rate_per_s)?;
+        particles.velocity = scene::shear_velocities(
+            &domain,
+            &particles.position,
+            &particles.mass,
+            d,
+            spec.fluctuation,
+            &mut rng,
+        );
+        let nl = NeighborList::new(
+            run.n_particles,
+            r_max,
+            spec.skin * d,
+            &domain,
+            spec.track_contact_durations,
+        )?;
+        let mut sim = Simulation {
+            spec,
+            run,
+            particles,
+            domain,
+            nl,
+            xr: Vec::new(),
+            f_pair: Vec::new(),
+            drift_stats: Vec::new(),
+            pair_stats: Vec::new(),
+            step: 0,
+            samples: Vec::new(),
+            ended: Ended::default(),
+            packing,
+            wall_seconds: 0.0,
+            threads: 1,
+        };
+        sim.refresh_forces()?;
+        Ok(sim)
+    }
+
+    /// Rebuild the list and recompute forces and accelerations for the
+    /// current positions and velocities (after an external change of state).
+    fn refresh_forces(&mut self) -> Result<()> {
+        let e = self.nl.rebuild(
+            &self.domain,
+            &self.particles.position,
+            &self.particles.radius,
+            self.step,
+        );
+        self.ended.count += e.count;
+        self.ended.steps += e.steps;
+        let n = self.particles.len();
+        self.xr.clear();
+        self.xr.extend(
+            self.particles
+                .position
+                .iter()
+                .zip(&self.particles.radius)
+                .map(|(p, r)| [p[0], p[1], p[2], *r]),
+        );
+        self.drift_stats
+            .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
+        let track = self.spec.track_contact_durations;
+        let law = self.spec.law;
+        with_law!(law, l => if track {
+            self.forces::<_, true>(l)
+        } else {
+            self.forces::<_, false>(l)
+        })
+    }
+
+    /// Pair forces (into `f_pair`) and their gather into accelerations
+    /// (without kicking); the safety check on overlaps.
+    fn forces<L: NormalLaw, const TRACK: bool>(&mut self, law: L) -> Result<()> {
+        self.pair_forces::<L, TRACK>(law, rayon::current_num_threads() > 1)?;
+        self.gather(0.0, rayon::current_num_threads() > 1);
+        Ok(())
+    }
+
+    fn pair_forces<L: NormalLaw, const TRACK: bool>(
+        &mut self,
+        law: L,
+        parallel: bool,
+    ) -> Result<()> {
+        let np = self.nl.pair.len();
+        self.f_pair.resize(np, [0.0; 3]);
+        self.pair_stats
+            .resize(np.div_ceil(PAIR_CHUNK).max(1), PairStats::default());
+        let ctx = PairCtx {
+            law,
+            clamped: self.spec.tension == Tension::Clamped,
+            dom: self.domain,
+            xr: &self.xr,
+            vel: &self.particles.velocity,
+            step: self.step,
+        };
+        let pairs = &self.nl.pair;
+        let births = &mut self.nl.birth;
+        let f = &mut self.f_pair;
+        let stats = &mut self.pair_stats;
+        if parallel {
+            if TRACK {
+                pairs
+                    .par_chunks(PAIR_CHUNK)
+                    .zip(f.par_chunks_mut(PAIR_CHUNK))
+                    .zip(births.par_chunks_mut(PAIR_CHUNK))
+                    .zip(stats.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(c, (((p, f), b), s))| {
+                        *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, b);
+                    });
+            } else {
+                pairs
+                    .par_chunks(PAIR_CHUNK)
+                    .zip(f.par_chunks_mut(PAIR_CHUNK))
+                    .zip(stats.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(c, ((p, f), s))| {
+                        *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, &mut []);
+                    });
+            }
+        } else if TRACK {
+            for (c, (((p, f), b), s)) in pairs
+                .chunks(PAIR_CHUNK)
+                .zip(f.chunks_mut(PAIR_CHUNK))
+                .zip(births.chunks_mut(PAIR_CHUNK))
+                .zip(stats.iter_mut())
+                .enumerate()
+            {
+                *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, b);
+            }
+        } else {
+            for (c, ((p, f), s)) in pairs
+                .chunks(PAIR_CHUNK)
+                .zip(f.chunks_mut(PAIR_CHUNK))
+                .zip(stats.iter_mut())
+                .enumerate()
+            {
+                *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, &mut []);
+            }
+        }
+        let n_chunks = np.div_ceil(PAIR_CHUNK);
+        let mut worst = PairStats::default();
+        for s in &self.pair_stats[..n_chunks] {
+            self.ended.count += s.ended;
+            self.ended.steps += s.ended_steps;
+            if s.worst > worst.worst {
+                worst.worst = s.worst;
+                worst.worst_pair = s.worst_pair;
+            }
+        }
+        if worst.worst > MAX_OVERLAP_OVER_RADIUS {
+            let [i, j] = self.nl.pair[worst.worst_pair];
+            let (i, j) = (i as usize, j as usize);
+            let (d, _) = self
+                .domain
+                .separation(&self.particles.position[i], &self.particles.position[j]);
+            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let x = self.particles.radius[i] + self.particles.radius[j] - dist;
+            return Err(Error::NoConvergence(format!(
+                "step {} (strain {:.4}): particles {i} and {j} overlap by {x:.3e} m, {:.3} of the smaller radius (limit {MAX_OVERLAP_OVER_RADIUS}); the contacts are too soft for this state or dt = {:.3e} s is too large: try a smaller dt (e.g. a larger contact_time_fraction), a stiffer law or a lower shear rate",
+                self.step,
+                self.strain(),
+                worst.worst,
+                self.run.dt
+            )));
+        }
+        Ok(())
+    }
+
+    fn gather(&mut self, half_dt: f64, parallel: bool) {
+        let f_pair = &self.f_pair;
+        let row_start = &self.nl.row_start;
+        let jinc_start = &self.nl.jinc_start;
+        let jinc = &self.nl.jinc;
+        let p = &mut self.particles;
+        if parallel {
+            p.velocity
+                .par_chunks_mut(PARTICLE_CHUNK)
+                .zip(p.acceleration.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(p.inv_mass.par_chunks(PARTICLE_CHUNK))
+                .enumerate()
+                .for_each(|(c, ((v, a), im))| {
+                    gather_chunk(
+                        c * PARTICLE_CHUNK,
+                        half_dt,
+                        f_pair,
+                        row_start,
+                        jinc_start,
+                        jinc,
+                        im,
+                        v,
+                        a,
+                    )
+                });
+        } else {
+            for (c, ((v, a), im)) in p
+                .velocity
+                .chunks_mut(PARTICLE_CHUNK)
+                .zip(p.acceleration.chunks_mut(PARTICLE_CHUNK))
+                .zip(p.inv_mass.chunks(PARTICLE_CHUNK))
+                .enumerate()
+            {
+                gather_chunk(
+                    c * PARTICLE_CHUNK,
+                    half_dt,
+                    f_pair,
+                    row_start,
+                    jinc_start,
+                    jinc,
+                    im,
+                    v,
+                    a,
+                );
+            }
+        }
+    }
+
+    fn kick_drift(&mut self, parallel: bool) -> Option<usize> {
+        let (half_dt, dt) = (0.5 * self.run.dt, self.run.dt);
+        let dom = self.domain;
+        let p = &mut self.particles;
+        let disp = &mut self.nl.disp;
+        let stats = &mut self.drift_stats;
+        let xr = &mut self.xr;
+        if parallel {
+            p.position
+                .par_chunks_mut(PARTICLE_CHUNK)
+                .zip(p.velocity.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(p.acceleration.par_chunks(PARTICLE_CHUNK))
+                .zip(disp.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(xr.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(stats.par_iter_mut())
+                .enumerate()
+                .for_each(|(c, (((((r, v), a), d), x), s))| {
+                    *s = kick_drift_chunk(&dom, half_dt, dt, c * PARTICLE_CHUNK, r, v, a, d, x);
+                });
+        } else {
+            for (c, (((((r, v), a), d), x), s)) in p
+                .position
+                .chunks_mut(PARTICLE_CHUNK)
+                .zip(p.velocity.chunks_mut(PARTICLE_CHUNK))
+                .zip(p.acceleration.chunks(PARTICLE_CHUNK))
+                .zip(disp.chunks_mut(PARTICLE_CHUNK))
+                .zip(xr.chunks_mut(PARTICLE_CHUNK))
+                .zip(stats.iter_mut())
+                .enumerate()
+            {
+                *s = kick_drift_chunk(&dom, half_dt, dt, c * PARTICLE_CHUNK, r, v, a, d, x);
+            }
+        }
+        let mut max_disp = 0.0f64;
+        let mut bad = None;
+        for s in self.drift_stats.iter() {
+            max_disp = max_disp.max(s.max_disp);
+            if bad.is_none() {
+                bad = s.bad;
+            }
+        }
+        self.nl.record_step(max_disp);
+        bad
+    }
+
+    fn advance<L: NormalLaw, const TRACK: bool>(&mut self, law: L, n: u64) -> Result<()> {
+        let parallel = rayon::current_num_threads() > 1;
+        let half_dt = 0.5 * self.run.dt;
+        for _ in 0..n {
+            let next = self.step + 1;
+            self.domain.set_time(next as f64 * self.run.dt);
+            if let Some(i) = self.kick_drift(parallel) {
+                self.step = next;
+                return Err(Error::NoConvergence(format!(
+                    "step {next} (strain {:.4}): particle {i} has a non-finite position or velocity; the integration is unstable: try a smaller dt (a larger contact_time_fraction)",
+                    self.strain()
+                )));
+            }
+            if self
+                .nl
+                .needs_rebuild(self.run.shear_rate_per_s, self.run.dt)
+            {
+                let e = self.nl.rebuild(
+                    &self.domain,
+                    &self.particles.position,
+                    &self.particles.radius,
+                    next,
+                );
+                self.ended.count += e.count;
+                self.ended.steps += e.steps;
+            }
+            self.step = next;
+            self.pair_forces::<L, TRACK>(law, parallel)?;
+            self.gather(half_dt, parallel);
+            if self.step % self.spec.sample_interval == 0 {
+                let s = self.sample();
+                self.samples.push(s);
+            }
+        }
+        Ok(())
+    }
+
+    /// Advance `n` steps (sampling every `sample_interval` steps). Uses the
+    /// current rayon pool; results are bit-identical for any thread count.
+    pub fn step(&mut self, n: u64) -> Result<()> {
+        let t0 = Instant::now();
+        self.threads = self.threads.max(rayon::current_num_threads());
+        let track = self.spec.track_contact_durations;
+        let law = self.spec.law;
+        let r = with_law!(law, l => if track {
+            self.advance::<_, true>(l, n)
+        } else {
+            self.advance::<_, false>(l, n)
+        });
+        self.wall_seconds += t0.elapsed().as_secs_f64();
+        r
+    }
+
+    /// Run until the strain `gdot t` reaches `strain`, calling `progress`
+    /// about every 1 % of the way (and at the end); the callback may stop the
+    /// run early with `ControlFlow::Break(())`. Fails, naming `shear_rate`,
+    /// without shear.
+    pub fn run_to_strain(
+        &mut self,
+        strain: f64,
+        mut progress: impl FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<()> {
+        let rate = self.run.shear_rate_per_s * self.run.dt;
+        if rate.is_nan() || rate <= 0.0 {
+            return Err(Error::invalid(
+                "shear_rate",
+                self.spec.shear_rate,
+                "a shear rate > 0 to run to a strain",
+            ));
+        }
+        crate::error::non_negative("strain", strain)?;
+        let target = (strain / rate).ceil() as u64;
+        let batch = (target / 100).clamp(1, 10_000);
+        while self.step < target {
+            let n = batch.min(target - self.step);
+            self.step(n)?;
+            let p = Progress {
+                step: self.step,
+                strain: self.strain(),
+                target_strain: strain,
+            };
+            if progress(p).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Run to the spec's target strain without progress reports.
+    pub fn run(&mut self) -> Result<()> {
+        self.run_to_strain(self.spec.strain, |_| ControlFlow::Continue(()))
+    }
+
+    /// A sample of the current state (stress, coordination, overlaps).
+    fn sample(&mut self) -> Sample {
+        let p = &self.particles;
+        let dom = &self.domain;
+        let mut pk = [[0.0f64; 3]; 3];
+        let mut fluct = 0.0;
+        for ((r, v), m) in p.position.iter().zip(&p.velocity).zip(&p.mass) {
+            let u = dom.peculiar_velocity(r, v);
+            for a in 0..3 {
+                for b in 0..3 {
+                    pk[a][b] += m * u[a] * u[b];
+                }
+            }
+            fluct += 0.5 * m * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+        }
+        let mut pc = [[0.0f64; 3]; 3];
+        let (mut contacts, mut sum_x, mut max_x) = (0usize, 0.0, 0.0f64);
+        let clamped = self.spec.tension == Tension::Clamped;
+        for (pair, f) in self.nl.pair.iter().zip(&self.f_pair) {
+            let (i, j) = (pair[0] as usize, pair[1] as usize);
+            let (d, _) = dom.separation(&p.position[i], &p.position[j]);
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let reach = p.radius[i] + p.radius[j];
+            if r2 >= reach * reach {
+                continue;
+            }
+            if clamped && f[0] * d[0] + f[1] * d[1] + f[2] * d[2] <= 0.0 {
+                continue;
+            }
+            let x = reach - r2.sqrt();
+            contacts += 1;
+            sum_x += x;
+            max_x = max_x.max(x);
+            for a in 0..3 {
+                for b in 0..3 {
+                    pc[a][b] += d[a] * f[b];
+                }
+            }
+        }
+        let inv_v = 1.0 / self.run.volume;
+        for a in 0..3 {
+            for b in 0..3 {
+                pk[a][b] *= inv_v;
+                pc[a][b] *= inv_v;
+            }
+        }
+        let d = self.run.mean_diameter;
+        let s = Sample {
+            step: self.step,
+            time: self.time(),
+            strain: self.strain(),
+            kinetic: Stress::from_pressure_tensor(&pk),
+            contact: Stress::from_pressure_tensor(&pc),
+            contacts,
+            coordination: 2.0 * contacts as f64 / p.len() as f64,
+            mean_overlap_over_d: if contacts > 0 {
+                sum_x / contacts as f64 / d
+            } else {
+                0.0
+            },
+            max_overlap_over_d: max_x / d,
+            fluctuation_energy: fluct,
+            ended_contacts: self.ended.count,
+            ended_contact_steps: self.ended.steps,
+        };
+        self.ended = Ended::default();
+        s
+    }
+
+    /// Steady-state summary of the time series so far (see [`Summary`]).
+    pub fn summary(&self) -> Summary {
+        let scale = {
+            let d = self.run.mean_diameter;
+            let g = self.run.shear_rate_per_s;
+            1.0 / (self.spec.density * d * d * g * g)
+        };
+        let all = &self.samples;
+        let series = |f: &dyn Fn(&Sample) -> f64, from: usize| -> Vec<f64> {
+            all[from..].iter().map(f).collect()
+        };
+        let xy_all = series(&|s| (s.kinetic.xy + s.contact.xy) * scale, 0);
+        let yy_all = series(&|s| (s.kinetic.yy + s.contact.yy) * scale, 0);
+        let start = measure::mser5(&xy_all).max(measure::mser5(&yy_all));
+        let est = |f: &dyn Fn(&Sample) -> f64| measure::estimate(&series(f, start));
+        let steady = &all[start.min(all.len())..];
+        let kin = |c: fn(&Stress) -> f64| est(&move |s: &Sample| c(&s.kinetic) * scale);
+        let con = |c: fn(&Stress) -> f64| est(&move |s: &Sample| c(&s.contact) * scale);
+        let tot =
+            |c: fn(&Stress) -> f64| est(&move |s: &Sample| (c(&s.kinetic) + c(&s.contact)) * scale);
+        let tau_yy = tot(|t| t.yy);
+        let phi = self.spec.solid_fraction;
+        let inertial = {
+            let i = (phi / tau_yy.mean).sqrt();
+            Estimate {
+                mean: i,
+                std_err: 0.5 * i * tau_yy.std_err / tau_yy.mean,
+            }
+        };
+        let xy = series(&|s| (s.kinetic.xy + s.contact.xy) * scale, start);
+        let yy = series(&|s| (s.kinetic.yy + s.contact.yy) * scale, start);
+        let (durations, completed) = if self.spec.track_contact_durations {
+            let a = series(&|s| s.ended_contact_steps as f64 * self.run.dt, start);
+            let b = series(&|s| s.ended_contacts as f64, start);
+            let completed: u64 = steady.iter().map(|s| s.ended_contacts).sum();
+            let r = measure::ratio_estimate(&a, &b);
+            let tc = self.run.contact_time_linear;
+            (
+                Some((
+                    r,
+                    Estimate {
+                        mean: r.mean / tc,
+                        std_err: r.std_err / tc,
+                    },
+                )),
+                completed,
+            )
+        } else {
+            (None, 0)
+        };
+        let s2 = self.spec.shear_rate * self.spec.shear_rate;
+        let law = &self.spec.law;
+        let n = self.particles.len();
+        Summary {
+            tau_xx: tot(|t| t.xx),
+            tau_xx_kinetic: kin(|t| t.xx),
+            tau_xx_contact: con(|t| t.xx),
+            tau_yy,
+            tau_yy_kinetic: kin(|t| t.yy),
+            tau_yy_contact: con(|t| t.yy),
+            tau_zz: tot(|t| t.zz),
+            tau_zz_kinetic: kin(|t| t.zz),
+            tau_zz_contact: con(|t| t.zz),
+            tau_xy: tot(|t| t.xy),
+            tau_xy_kinetic: kin(|t| t.xy),
+            tau_xy_contact: con(|t| t.xy),
+            coordination: est(&|s| s.coordination),
+            contact_duration_s: durations.map(|d| d.0),
+            contact_duration_over_tc: durations.map(|d| d.1),
+            completed_contacts: completed,
+            inertial_number: inertial,
+            bulk_friction: measure::ratio_estimate(&xy, &yy),
+            mean_overlap_over_d: est(&|s| s.mean_overlap_over_d),
+            max_overlap_over_d: est(&|s| s.max_overlap_over_d),
+            deformation_estimate: Estimate {
+                mean: s2 * tau_yy.mean,
+                std_err: s2 * tau_yy.std_err,
+            },
+            steady_start_strain: steady.first().map_or(f64::NAN, |s| s.strain),
+            steady_samples: steady.len(),
+            samples: all.len(),
+            solid_fraction: phi,
+            shear_rate: self.spec.shear_rate,
+            shear_rate_per_s: self.run.shear_rate_per_s,
+            law: LawParameters {
+                name: law.name(),
+                k: law.stiffness(),
+                c: law.damping(),
+                alpha: law.alpha(),
+                beta: law.beta(),
+                tension: self.spec.tension.name(),
+            },
+            dt: self.run.dt,
+            contact_time_linear: self.run.contact_time_linear,
+            n_particles: n,
+            seed: self.spec.seed,
+            box_length: self.run.box_length,
+            mean_diameter: self.run.mean_diameter,
+            density: self.spec.density,
+            strain: self.strain(),
+            packing: self.packing,
+            steps: self.step,
+            wall_seconds: self.wall_seconds,
+            particle_steps_per_second: if self.wall_seconds > 0.0 {
+                n as f64 * self.step as f64 / self.wall_seconds
+            } else {
+                0.0
+            },
+            threads: self.threads,
+            neighbor_rebuilds: self.nl.rebuilds(),
+        }
+    }
+
+    /// The spec this simulation was built from.
+    pub fn spec(&self) -> &SimulationSpec {
+        &self.spec
+    }
+
+    /// Derived run parameters (dt, gdot, N, ...).
+    pub fn parameters(&self) -> &RunParameters {
+        &self.run
+    }
+
+    /// What the packing generator reached.
+    pub fn packing(&self) -> &PackingReport {
+        &self.packing
+    }
+
+    /// Number of particles.
+    pub fn n_particles(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Time `step dt` (s).
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.run.dt
+    }
+
+    /// Strain `gdot t`.
+    pub fn strain(&self) -> f64 {
+        self.run.shear_rate_per_s * self.time()
+    }
+
+    /// The Lees–Edwards geometry at the current time.
+    pub fn domain(&self) -> &LeesEdwards {
+        &self.domain
+    }
+
+    /// Particle state (struct of arrays).
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// Positions (m), inside the primary box.
+    pub fn positions(&self) -> &[[f64; 3]] {
+        &self.particles.position
+    }
+
+    /// Velocities (m/s), laboratory frame.
+    pub fn velocities(&self) -> &[[f64; 3]] {
+        &self.particles.velocity
+    }
+
+    /// Radii (m).
+    pub fn radii(&self) -> &[f64] {
+        &self.particles.radius
+    }
+
+    /// Masses (kg).
+    pub fn masses(&self) -> &[f64] {
+        &self.particles.mass
+    }
+
+    /// The measured time series.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    /// Neighbour-list builds so far.
+    pub fn neighbor_rebuilds(&self) -> u64 {
+        self.nl.rebuilds()
+    }
+
+    /// Listed pairs of the Verlet list.
+    pub fn neighbor_pairs(&self) -> usize {
+        self.nl.pair.len()
+    }
+
+    /// The touching pairs with their overlaps, branch vectors and forces
+    /// (forces from the last evaluation, at the current positions).
+    pub fn contacts(&self) -> Vec<Contact> {
+        let p = &self.particles;
+        let clamped = self.spec.tension == Tension::Clamped;
+        let mut out = Vec::new();
+        for (pair, f) in self.nl.pair.iter().zip(&self.f_pair) {
+            let (i, j) = (pair[0] as usize, pair[1] as usize);
+            let (d, _) = self.domain.separation(&p.position[i], &p.position[j]);
+            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let x = p.radius[i] + p.radius[j] - dist;
+            if x > 0.0 && !(clamped && f[0] * d[0] + f[1] * d[1] + f[2] * d[2] <= 0.0) {
+                out.push(Contact {
+                    i,
+                    j,
+                    overlap: x,
+                    branch: d,
+                    force: *f,
+                });
+            }
+        }
+        out
+    }
+
+    /// Total momentum (kg m/s).
+    pub fn momentum(&self) -> [f64; 3] {
+        self.particles.momentum()
+    }
+
+    /// Kinetic and elastic energy (J).
+    pub fn energy(&self) -> Energy {
+        let law = self.spec.law;
+        let elastic = self
+            .contacts()
+            .iter()
+            .map(|c| law.elastic_energy(c.overlap))
+            .sum();
+        Energy {
+            kinetic: self.particles.kinetic_energy(),
+            elastic,
+        }
+    }
+
+    /// Replace all velocities (m/s) and recompute the forces (the damping
+    /// depends on them). Fails, naming `velocities`, on a wrong length or a
+    /// non-finite value.
+    pub fn set_velocities(&mut self, velocities: &[[f64; 3]]) -> Result<()> {
+        if velocities.len() != self.particles.len()
+            || velocities.iter().flatten().any(|v| !v.is_finite())
+        {
+            return Err(Error::InvalidParameter {
+                name: "velocities",
+                value: format!("{} vectors", velocities.len()),
+                allowed: "one finite velocity per particle",
+            });
+        }
+        self.particles.velocity.copy_from_slice(velocities);
+        self.refresh_forces()
+    }
+
+    /// Translate every particle by `delta` (m) and bring it back into the box
+    /// with the Lees–Edwards rules (a particle crossing y = 0/Ly gets the
+    /// offset shift and the velocity jump), then recompute the forces. The
+    /// physics is invariant under this (a test of the boundary).
+    pub fn translate(&mut self, delta: [f64; 3]) -> Result<()> {
+        if delta.iter().any(|d| !d.is_finite()) {
+            return Err(Error::InvalidParameter {
+                name: "delta",
+                value: format!("{delta:?}"),
+                allowed: "a finite displacement",
+            });
+        }
+        let dom = self.domain;
+        for (r, v) in self
+            .particles
+            .position
+            .iter_mut()
+            .zip(self.particles.velocity.iter_mut())
+        {
+            for k in 0..3 {
+                r[k] += delta[k];
+            }
+            dom.periodize(r, v);
+        }
+        self.refresh_forces()
+    }
+}

@@ -1,0 +1,466 @@
+//! Neighbour search for the sheared periodic box: linked cells (flat arrays)
+//! and a half Verlet list with a skin, rebuilt only when the motion since the
+//! last build could have brought an unlisted pair into contact.
+//!
+//! # Linked cells under the sliding boundary
+//! The box is cut into `n_x x n_y x n_z` cells of side `w >= r_cut`,
+//! `r_cut = 2 R_max + skin`. Particles are counting-sorted by cell into
+//! `cell_sorted` with `cell_start` offsets (no `Vec<Vec<_>>`). A particle in
+//! cell `(c_x, c_y, c_z)` finds its interior neighbours in the 3 x 3 x 3 block
+//! around it. Across the sliding boundary the neighbouring layer is shifted by
+//! the offset `delta`: with `s = floor(delta / w_x)`,
+//! * above the top layer (image `k = +1`, displaced by `+delta`): layer 0,
+//!   columns `c_x - s - 2 ..= c_x - s + 1`;
+//! * below the bottom layer (image `k = -1`, displaced by `-delta`): layer
+//!   `n_y - 1`, columns `c_x + s - 1 ..= c_x + s + 2`;
+//!
+//! one extra column because `delta` is not a multiple of `w_x`. Duplicate
+//! cells (boxes only a few cells wide) are removed, so every pair closer than
+//! `r_cut` by the minimum image ([`LeesEdwards::separation`]) is found exactly
+//! once from its lower index.
+//!
+//! # Verlet list and the rebuild criterion
+//! The list holds every pair `i < j` with `|r_ij| < R_i + R_j + skin`, grouped
+//! by `i` (rows sorted by `j`). Forces always use the current minimum image,
+//! so the list stays valid while the offset slides.
+//!
+//! Each particle carries its non-affine displacement since the last build,
+//! `D_i = sum_steps (v_i^(n+1/2) - gdot (y_i^n - Ly/2) x̂) dt`, the integral
+//! of its peculiar velocity (continuous across the sliding boundary). For a
+//! pair (with the image of j that the minimum image selects, including pairs
+//! across y = 0/Ly, whose image moves at `+-gdot Ly` exactly as the affine
+//! field there), the velocity-Verlet drift gives exactly
+//!
+//! ```text
+//! r_ij(t) - r_ij(0) = D_i - D_j + x̂ gdot dt sum_n dy_ij^n .
+//! ```
+//!
+//! With `M` the running maximum of `max_i |D_i|` since the build, `|D_i - D_j| <= 2M`
+//! and `|dy_ij^n - dy_ij(t)| <= 2M`. A pair that is in contact at `t` has
+//! `|dy_ij(t)| <= R_i + R_j <= 2 R_max`, so along the way `|dy_ij^n| <= 2 R_max + 4M`,
+//! and it moved by at most
+//!
+//! ```text
+//! |r_ij(t) - r_ij(0)| <= 2M + gdot t (2 R_max + 4M) .
+//! ```
+//!
+//! An unlisted pair started at `|r_ij(0)| >= R_i + R_j + skin`, so no contact
+//! can be missed while this bound stays `<= skin`; the engine rebuilds on the
+//! first step where it exceeds `skin` (before evaluating forces). Without shear
+//! it reduces to the classical `2 max |D| > skin`.
+
+use crate::domain::LeesEdwards;
+use crate::error::{Error, Result};
+
+/// Birth step of a pair that is not in contact.
+pub const NO_CONTACT: u64 = u64::MAX;
+
+/// Contacts that disappeared from the list at a rebuild while still
+/// flagged as touching (cannot happen for pairs still touching; kept for safety).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Ended {
+    /// Number of completed contacts.
+    pub count: u64,
+    /// Sum of their durations in steps.
+    pub steps: u64,
+}
+
+/// Linked cells plus a half Verlet list with a skin (see the module docs).
+#[derive(Debug, Clone)]
+pub struct NeighborList {
+    skin: f64,
+    r_max: f64,
+    ncell: [usize; 3],
+    cell_w: [f64; 3],
+    cell_start: Vec<u32>,
+    cell_sorted: Vec<u32>,
+    cell_of: Vec<u32>,
+    pub(crate) pair: Vec<[u32; 2]>,
+    pub(crate) row_start: Vec<u32>,
+    pub(crate) jinc_start: Vec<u32>,
+    pub(crate) jinc: Vec<u32>,
+    pub(crate) birth: Vec<u64>,
+    track: bool,
+    old_pair: Vec<[u32; 2]>,
+    old_birth: Vec<u64>,
+    old_row_start: Vec<u32>,
+    row_buf: Vec<u32>,
+    stencil_cells: Vec<[u32; 36]>,
+    stencil_len: Vec<u8>,
+    pub(crate) disp: Vec<[f64; 3]>,
+    max_disp: f64,
+    steps_since: u64,
+    rebuilds: u64,
+}
+
+impl NeighborList {
+    /// An empty list for `n` particles of radius at most `r_max` (m) with
+    /// `skin` (m), cells sized for `domain`. `track_contacts` keeps a birth
+    /// step per pair (contact durations). Fails, naming `box_size`, when a
+    /// side is shorter than `2 r_cut`, `r_cut = 2 r_max + skin`, for which the
+    /// minimum image would not be unique.
+    pub fn new(
+        n: usize,
+        r_max: f64,
+        skin: f64,
+        domain: &LeesEdwards,
+        track_contacts: bool,
+    ) -> Result<Self> {
+        let r_cut = 2.0 * r_max + skin;
+        let l = domain.length();
+        if l.iter().any(|&li| li < 2.0 * r_cut) || n > u32::MAX as usize / 2 {
+            return Err(Error::InvalidParameter {
+                name: "box_size",
+                value: format!("{l:?} m"),
+                allowed: "every side at least twice the neighbour cut-off (2 R_max + skin)",
+            });
+        }
+        let mut ncell = [1usize; 3];
+        let mut cell_w = [0.0; 3];
+        for k in 0..3 {
+            ncell[k] = ((l[k] / r_cut).floor() as usize).clamp(1, 1 << 10);
+            cell_w[k] = l[k] / ncell[k] as f64;
+        }
+        let total = ncell[0] * ncell[1] * ncell[2];
+        Ok(NeighborList {
+            skin,
+            r_max,
+            ncell,
+            cell_w,
+            cell_start: vec![0; total + 1],
+            cell_sorted: vec![0; n],
+            cell_of: vec![0; n],
+            pair: Vec::new(),
+            row_start: vec![0; n + 1],
+            jinc_start: vec![0; n + 1],
+            jinc: Vec::new(),
+            birth: Vec::new(),
+            track: track_contacts,
+            old_pair: Vec::new(),
+            old_birth: Vec::new(),
+            old_row_start: vec![0; n + 1],
+            row_buf: Vec::new(),
+            stencil_cells: vec![[0; 36]; total],
+            stencil_len: vec![0; total],
+            disp: vec![[0.0; 3]; n],
+            max_disp: 0.0,
+            steps_since: 0,
+            rebuilds: 0,
+        })
+    }
+
+    /// Skin (m).
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// Number of cells per side.
+    pub fn cells(&self) -> [usize; 3] {
+        self.ncell
+    }
+
+    /// Number of builds so far (the first one included).
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// The listed pairs `[i, j]`, `i < j`, grouped by `i`, each row sorted by `j`.
+    pub fn pairs(&self) -> &[[u32; 2]] {
+        &self.pair
+    }
+
+    /// Birth step of each listed pair's current contact ([`NO_CONTACT`] if
+    /// not touching); empty unless contact tracking was requested.
+    pub fn births(&self) -> &[u64] {
+        &self.birth
+    }
+
+    /// Steps since the last build.
+    pub fn steps_since_rebuild(&self) -> u64 {
+        self.steps_since
+    }
+
+    /// Record one more step whose largest non-affine displacement is
+    /// `max_disp` (m); updates the running maximum `M`.
+    pub fn record_step(&mut self, max_disp: f64) {
+        self.steps_since += 1;
+        if max_disp > self.max_disp {
+            self.max_disp = max_disp;
+        }
+    }
+
+    /// The displacement bound `2M + gdot t (2 R_max + 4M)` (m) of the module
+    /// docs for shear rate `gdot` (1/s) and time `t` (s) since the build.
+    pub fn displacement_bound(&self, shear_rate: f64, t: f64) -> f64 {
+        let m = self.max_disp;
+        2.0 * m + shear_rate * t * (2.0 * self.r_max + 4.0 * m)
+    }
+
+    /// True when [`displacement_bound`](Self::displacement_bound) exceeds the skin.
+    pub fn needs_rebuild(&self, shear_rate: f64, dt: f64) -> bool {
+        self.displacement_bound(shear_rate, self.steps_since as f64 * dt) > self.skin
+    }
+
+    #[inline]
+    fn cell_index(&self, p: &[f64; 3]) -> [usize; 3] {
+        let mut c = [0usize; 3];
+        for k in 0..3 {
+            let v = (p[k] / self.cell_w[k]).floor();
+            c[k] = if v > 0.0 {
+                (v as usize).min(self.ncell[k] - 1)
+            } else {
+                0
+            };
+        }
+        c
+    }
+
+    #[inline]
+    fn flat(&self, cx: usize, cy: usize, cz: usize) -> usize {
+        (cx * self.ncell[1] + cy) * self.ncell[2] + cz
+    }
+
+    /// The deduplicated cells that may hold neighbours of cell `c` (module docs).
+    fn stencil(&self, c: [usize; 3], shift: i64, out: &mut [u32; 36]) -> usize {
+        let [nx, ny, nz] = [
+            self.ncell[0] as i64,
+            self.ncell[1] as i64,
+            self.ncell[2] as i64,
+        ];
+        let (cx, cy, cz) = (c[0] as i64, c[1] as i64, c[2] as i64);
+        let mut n = 0;
+        for dy in -1..=1 {
+            let ly = cy + dy;
+            let (layer, first, last) = if ly < 0 {
+                (ny - 1, cx + shift - 1, cx + shift + 2)
+            } else if ly >= ny {
+                (0, cx - shift - 2, cx - shift + 1)
+            } else {
+                (ly, cx - 1, cx + 1)
+            };
+            for col in first..=last {
+                let mx = col.rem_euclid(nx) as usize;
+                for dz in -1..=1 {
+                    let mz = (cz + dz).rem_euclid(nz) as usize;
+                    out[n] = self.flat(mx, layer as usize, mz) as u32;
+                    n += 1;
+                }
+            }
+        }
+        let s = &mut out[..n];
+        s.sort_unstable();
+        let mut m = 0;
+        for k in 0..n {
+            if k == 0 || out[k] != out[m - 1] {
+                out[m] = out[k];
+                m += 1;
+            }
+        }
+        m
+    }
+
+    /// Rebuild cells and pairs for positions `pos` (inside the box) and radii
+    /// `radius` at step `step`, carrying contact birth steps over; resets the
+    /// displacement tracking. Allocates only when the list grows.
+    pub fn rebuild(
+        &mut self,
+        domain: &LeesEdwards,
+        pos: &[[f64; 3]],
+        radius: &[f64],
+        step: u64,
+    ) -> Ended {
+        let n = pos.len();
+        // Linked cells by counting sort.
+        self.cell_start.iter_mut().for_each(|c| *c = 0);
+        for (i, p) in pos.iter().enumerate() {
+            let c = self.cell_index(p);
+            let f = self.flat(c[0], c[1], c[2]);
+            self.cell_of[i] = f as u32;
+            self.cell_start[f + 1] += 1;
+        }
+        for k in 1..self.cell_start.len() {
+            self.cell_start[k] += self.cell_start[k - 1];
+        }
+        {
+            let mut fill: Vec<u32> = Vec::new();
+            std::mem::swap(&mut fill, &mut self.row_buf);
+            fill.clear();
+            fill.extend_from_slice(&self.cell_start[..self.cell_start.len() - 1]);
+            for i in 0..n {
+                let f = self.cell_of[i] as usize;
+                self.cell_sorted[fill[f] as usize] = i as u32;
+                fill[f] += 1;
+            }
+            std::mem::swap(&mut fill, &mut self.row_buf);
+        }
+
+        // Keep the old list for the birth carry-over.
+        std::mem::swap(&mut self.pair, &mut self.old_pair);
+        std::mem::swap(&mut self.birth, &mut self.old_birth);
+        std::mem::swap(&mut self.row_start, &mut self.old_row_start);
+        self.pair.clear();
+        self.row_start.clear();
+        self.row_start.push(0);
+
+        let shift =
+            ((domain.offset() / self.cell_w[0]).floor() as i64).clamp(0, self.ncell[0] as i64 - 1);
+        for cx in 0..self.ncell[0] {
+            for cy in 0..self.ncell[1] {
+                for cz in 0..self.ncell[2] {
+                    let f = self.flat(cx, cy, cz);
+                    let mut st = [0u32; 36];
+                    let m = self.stencil([cx, cy, cz], shift, &mut st);
+                    self.stencil_cells[f] = st;
+                    self.stencil_len[f] = m as u8;
+                }
+            }
+        }
+        let mut row = std::mem::take(&mut self.row_buf);
+        for i in 0..n {
+            let ci = self.cell_of[i] as usize;
+            let stencil = &self.stencil_cells[ci][..self.stencil_len[ci] as usize];
+            row.clear();
+            let (ri, rad_i) = (pos[i], radius[i]);
+            for &c in stencil {
+                let (a, b) = (
+                    self.cell_start[c as usize] as usize,
+                    self.cell_start[c as usize + 1] as usize,
+                );
+                for &j in &self.cell_sorted[a..b] {
+                    if (j as usize) <= i {
+                        continue;
+                    }
+                    let (d, _) = domain.separation(&ri, &pos[j as usize]);
+                    let reach = rad_i + radius[j as usize] + self.skin;
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                        row.push(j);
+                    }
+                }
+            }
+            row.sort_unstable();
+            self.pair.extend(row.iter().map(|&j| [i as u32, j]));
+            self.row_start.push(self.pair.len() as u32);
+        }
+        self.row_buf = row;
+
+        // Incidence of each particle as the second member of a pair.
+        self.jinc_start.iter_mut().for_each(|c| *c = 0);
+        for p in &self.pair {
+            self.jinc_start[p[1] as usize + 1] += 1;
+        }
+        for k in 1..self.jinc_start.len() {
+            self.jinc_start[k] += self.jinc_start[k - 1];
+        }
+        self.jinc.clear();
+        self.jinc.resize(self.pair.len(), 0);
+        {
+            let mut fill = std::mem::take(&mut self.row_buf);
+            fill.clear();
+            fill.extend_from_slice(&self.jinc_start[..n]);
+            for (k, p) in self.pair.iter().enumerate() {
+                let j = p[1] as usize;
+                self.jinc[fill[j] as usize] = k as u32;
+                fill[j] += 1;
+            }
+            self.row_buf = fill;
+        }
+
+        let mut ended = Ended::default();
+        if self.track {
+            self.birth.clear();
+            self.birth.resize(self.pair.len(), NO_CONTACT);
+            let first_build = self.old_row_start.len() != n + 1;
+            if !first_build {
+                for i in 0..n {
+                    let (a, b) = (self.row_start[i] as usize, self.row_start[i + 1] as usize);
+                    let (oa, ob) = (
+                        self.old_row_start[i] as usize,
+                        self.old_row_start[i + 1] as usize,
+                    );
+                    let mut p = a;
+                    for o in oa..ob {
+                        let born = self.old_birth[o];
+                        if born == NO_CONTACT {
+                            continue;
+                        }
+                        let j = self.old_pair[o][1];
+                        while p < b && self.pair[p][1] < j {
+                            p += 1;
+                        }
+                        if p < b && self.pair[p][1] == j {
+                            self.birth[p] = born;
+                        } else {
+                            ended.count += 1;
+                            ended.steps += step.saturating_sub(born);
+                        }
+                    }
+                }
+            }
+        }
+        self.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
+        self.max_disp = 0.0;
+        self.steps_since = 0;
+        self.rebuilds += 1;
+        ended
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Brute force: all pairs within reach by the minimum image.
+    fn brute(domain: &LeesEdwards, pos: &[[f64; 3]], rad: &[f64], skin: f64) -> Vec<[u32; 2]> {
+        let mut v = Vec::new();
+        for i in 0..pos.len() {
+            for j in i + 1..pos.len() {
+                let (d, _) = domain.separation(&pos[i], &pos[j]);
+                let reach = rad[i] + rad[j] + skin;
+                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                    v.push([i as u32, j as u32]);
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn cells_find_every_pair_for_any_offset_and_box() {
+        let mut state = 12345u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for &(lx, ly, lz) in &[
+            (5.0, 5.0, 5.0),
+            (2.5, 2.6, 2.45),
+            (7.1, 3.3, 4.0),
+            (3.0, 9.0, 2.5),
+        ] {
+            let mut le = LeesEdwards::new([lx, ly, lz], 1.0).unwrap();
+            let n = 200;
+            let pos: Vec<[f64; 3]> = (0..n)
+                .map(|_| [rnd() * lx, rnd() * ly, rnd() * lz])
+                .collect();
+            let rad: Vec<f64> = (0..n).map(|_| 0.45 + 0.1 * rnd()).collect();
+            let mut nl = NeighborList::new(n, 0.55, 0.1, &le, false).unwrap();
+            for t in [0.0, 0.37, 1.0, 1.9, 2.77, 4.2] {
+                le.set_time(t);
+                nl.rebuild(&le, &pos, &rad, 0);
+                assert_eq!(
+                    nl.pairs(),
+                    &brute(&le, &pos, &rad, 0.1)[..],
+                    "{lx} {ly} {lz} t {t}"
+                );
+                // Incidence lists cover every pair once as j.
+                let mut seen = vec![0u32; nl.pair.len()];
+                for &p in &nl.jinc {
+                    seen[p as usize] += 1;
+                }
+                assert!(seen.iter().all(|&s| s == 1));
+            }
+        }
+    }
+}
