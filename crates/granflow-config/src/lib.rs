@@ -10,6 +10,9 @@
 //! Unknown keys, wrong types and missing keys are errors, never ignored.
 
 pub mod schema;
+mod spec;
+
+pub use spec::{DEFAULT_REFERENCE_STIFFNESS, DEFAULT_SAMPLE_STRAIN};
 
 use granflow_core::contact::{LawInput, Tension};
 use granflow_core::Error as CoreError;

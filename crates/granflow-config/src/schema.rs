@@ -103,7 +103,7 @@ pub struct Contact {
     /// `allowed` (default, the paper) or `clamped`.
     pub tension: Option<String>,
     /// Impact velocity (m/s) at which `restitution` is calibrated when it
-    /// depends on velocity; default `shear_rate * D` (gdot D).
+    /// depends on velocity; default 0.6 m/s (the paper's Table 1).
     pub calibration_velocity: Option<f64>,
 }
 
