@@ -314,15 +314,17 @@ def _write_paper_page(out: str, fig_dir: str) -> None:
         )
     lines += [
         "",
-        "No single convention reproduces the column: the sign of the difference "
+        "No single convention reproduces the column. The sign of the difference "
         "changes from e = 0.6 to e = 0.4, so no change of mass or stiffness "
-        "convention (which would scale every cell by the same factor, C ~ m_eff^0.4 "
-        "for this law) explains it; clamping the force moves every value the same way "
-        "and by far more than 1%; a DEM-like fixed step of t_c/50 moves the values by "
-        "a few tenths of a percent. The most likely cause is a coarse "
-        "integration or reading of e(C) in the original work. The restitution "
-        "that the paper's printed C values give (last column of the first table) "
-        "differs from the target by up to "
+        "convention explains it (such a change scales every cell by one factor; "
+        "C ~ m_eff^0.4 for this law). Clamping the force moves every value up, by "
+        "far more than 1%. Integrating with the paper's own DEM step "
+        "(fixed step, dt = t_c/50 of the linear law) moves all three values toward "
+        "the paper's and halves the differences, but leaves 0.4-0.6%. The most likely "
+        "cause is a coarse integration (or a coarse reading of e(C)) in the original "
+        "work; granflow's values are exact to the solver's ~1e-10 in e. The restitution "
+        "that the paper's printed beta = 1/2 values give (last column of the first "
+        "table) differs from the target by up to "
         f"{max(abs(_rel(r['cells'][2]['e_at_paper_c'], r['e'])) for r in rows if r['e'] < 1):.1%}.",
         "",
         "## Fig. 1: overlap, force and relative velocity during a collision",
@@ -405,8 +407,9 @@ def _write_speed_page(out: str) -> None:
         "scheme on one contact (`method=\"fixed\"`) and compares it with the "
         "adaptive, error-controlled solution (Dormand-Prince 5(4), rtol 1e-12, "
         "accurate to about 1e-10 in e). dt = t_c/N with t_c this collision's own "
-        "contact time; the contact starts at the beginning of a step and its duration "
-        "is counted in whole steps, as a DEM contact counter does.",
+        "contact time; the grains touch half a step before the first step (the average "
+        "phase at which a DEM contact begins) and the duration is counted in whole "
+        "steps, as a DEM contact counter does.",
         "",
         "Cost: force evaluations (machine independent) and wall time per collision "
         "from Python (best of 3 batches; it includes the Python call overhead, "
@@ -450,9 +453,10 @@ def _write_speed_page(out: str) -> None:
         "damping evaluated at the half-step velocity adds a first-order term); "
         "errors of opposite sign can cancel at particular N, so a single N is no "
         "proof of accuracy. The contact time is quantised to whole steps, so its "
-        "error is up to 1/N. At the paper's t_c/50 a binary collision's e is off "
-        "by a few tenths of a percent; the bulk consequences of dt are measured "
-        "separately on the sheared box.",
+        "error is up to 1/N. At the paper's dt a binary collision's e is off by "
+        f"{min(abs(r['e_err']) for r in pd['rows']):.1%} to {max(abs(r['e_err']) for r in pd['rows']):.1%} "
+        "(the linear law, whose damping acts from the first instant, is the worst); "
+        "the bulk consequences of dt are measured separately on the sheared box.",
         "",
     ]
     with open(os.path.join(out, "collision-speed-vs-error.md"), "w") as f:

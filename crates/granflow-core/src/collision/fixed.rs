@@ -1,12 +1,13 @@
 //! Fixed-step integration of a two-body collision with the bulk engine's
 //! velocity-Verlet step ([`crate::integrate`]), as a DEM code sees a contact.
 //!
-//! The contact starts at the beginning of a step (`x = 0`, `xdot = v0`, no
-//! force yet); each step kicks by half a step, drifts, evaluates the force at
-//! the new overlap and the half-step velocity, and kicks again. The contact
-//! ends on the first step whose overlap is `<= 0` (or, with clamped tension,
-//! whose raw force is `<= 0`); its duration is the number of steps in contact
-//! times `dt`, as a DEM contact counter measures it.
+//! In a DEM run a contact begins at a random phase within a step; this solver
+//! uses the average phase: the grains touch half a step before the first step
+//! (`x = -v0 dt/2`, `xdot = v0`, no force yet). Each step kicks by half a step,
+//! drifts, evaluates the force at the new overlap and the half-step velocity,
+//! and kicks again. The contact ends on the first step whose overlap is `<= 0`
+//! (or, with clamped tension, whose raw force is `<= 0`); its duration is the
+//! number of steps in contact times `dt`, as a DEM contact counter measures it.
 
 use super::{Collision, CollisionResult, Extremes, Outcome, TimeSeries, NO_REBOUND_RESTITUTION};
 use crate::contact::{NormalLaw, Tension};
@@ -22,7 +23,7 @@ pub(super) fn solve<L: NormalLaw>(
 ) -> Result<CollisionResult> {
     let half_dt = 0.5 * dt;
     let e_floor = NO_REBOUND_RESTITUTION * NO_REBOUND_RESTITUTION * col.impact_energy();
-    let (mut x, mut v, mut a) = (0.0, col.v0, 0.0);
+    let (mut x, mut v, mut a) = (-0.5 * col.v0 * dt, col.v0, 0.0);
     let mut ext = Extremes::new();
     let mut series = record.then(TimeSeries::default);
     let mut steps = 0u64;
