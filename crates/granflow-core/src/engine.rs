@@ -514,6 +514,42 @@ struct PairStats {
     worst_pair: usize,
     ended: u64,
     ended_steps: u64,
+    /// Touching pairs and their summed / largest overlap (m).
+    contacts: u64,
+    overlap_sum: f64,
+    overlap_max: f64,
+    /// `sum r_ij F_ij` (N m), row-major 3x3, compression positive.
+    virial: [[f64; 3]; 3],
+}
+
+/// Contact quantities summed over every step since the last sample, so that
+/// each sample is a time average over its interval: the collisional stress
+/// of a dilute flow (a few contacts at any instant) is then measured from
+/// every contact, not from the few that happen to exist at sample times.
+#[derive(Debug, Clone, Copy, Default)]
+struct ContactAccumulator {
+    steps: u64,
+    contacts: u64,
+    overlap_sum: f64,
+    overlap_max: f64,
+    virial: [[f64; 3]; 3],
+}
+
+impl ContactAccumulator {
+    /// Add one step's chunk statistics, in chunk order (deterministic).
+    fn add_step(&mut self, chunks: &[PairStats]) {
+        self.steps += 1;
+        for c in chunks {
+            self.contacts += c.contacts;
+            self.overlap_sum += c.overlap_sum;
+            self.overlap_max = self.overlap_max.max(c.overlap_max);
+            for a in 0..3 {
+                for b in 0..3 {
+                    self.virial[a][b] += c.virial[a][b];
+                }
+            }
+        }
+    }
 }
 
 struct PairCtx<'a, L> {
@@ -604,6 +640,16 @@ fn pair_chunk<L: NormalLaw, const TRACK: bool>(
             let fm = if ctx.clamped { raw.max(0.0) } else { raw };
             touching = !ctx.clamped || raw > 0.0;
             *fp = [fm * n[0], fm * n[1], fm * n[2]];
+            if touching {
+                st.contacts += 1;
+                st.overlap_sum += x;
+                st.overlap_max = st.overlap_max.max(x);
+                for (row, da) in st.virial.iter_mut().zip(&d) {
+                    row[0] += da * fp[0];
+                    row[1] += da * fp[1];
+                    row[2] += da * fp[2];
+                }
+            }
             // Safety check without a division on the common path.
             if x > MAX_OVERLAP_OVER_RADIUS * ri.min(rj) || x.is_nan() {
                 let ratio = x / ri.min(rj);
@@ -689,6 +735,7 @@ pub struct Simulation {
     f_pair: Vec<[f64; 3]>,
     drift_stats: Vec<DriftStats>,
     pair_stats: Vec<PairStats>,
+    contact_sums: ContactAccumulator,
     step: u64,
     samples: Vec<Sample>,
     ended: Ended,
@@ -743,6 +790,7 @@ impl Simulation {
             f_pair: Vec::new(),
             drift_stats: Vec::new(),
             pair_stats: Vec::new(),
+            contact_sums: ContactAccumulator::default(),
             step: 0,
             samples: Vec::new(),
             ended: Ended::default(),
@@ -1005,6 +1053,8 @@ impl Simulation {
             }
             self.step = next;
             self.pair_forces::<L, TRACK>(law, parallel)?;
+            let chunks = self.nl.pair.len().div_ceil(PAIR_CHUNK);
+            self.contact_sums.add_step(&self.pair_stats[..chunks]);
             self.gather(half_dt, parallel);
             if self.step % self.spec.sample_interval == 0 {
                 let s = self.sample();
@@ -1085,30 +1135,16 @@ impl Simulation {
             }
             fluct += 0.5 * m * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
         }
-        let mut pc = [[0.0f64; 3]; 3];
-        let (mut contacts, mut sum_x, mut max_x) = (0usize, 0.0, 0.0f64);
-        let clamped = self.spec.tension == Tension::Clamped;
-        for (pair, f) in self.nl.pair.iter().zip(&self.f_pair) {
-            let (i, j) = (pair[0] as usize, pair[1] as usize);
-            let (d, _) = dom.separation(&p.position[i], &p.position[j]);
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let reach = p.radius[i] + p.radius[j];
-            if r2 >= reach * reach {
-                continue;
-            }
-            if clamped && f[0] * d[0] + f[1] * d[1] + f[2] * d[2] <= 0.0 {
-                continue;
-            }
-            let x = reach - r2.sqrt();
-            contacts += 1;
-            sum_x += x;
-            max_x = max_x.max(x);
-            for a in 0..3 {
-                for b in 0..3 {
-                    pc[a][b] += d[a] * f[b];
-                }
+        // Contact part: averages over the steps since the previous sample.
+        let acc = std::mem::take(&mut self.contact_sums);
+        let per_step = 1.0 / acc.steps.max(1) as f64;
+        let mut pc = acc.virial;
+        for row in pc.iter_mut() {
+            for c in row.iter_mut() {
+                *c *= per_step;
             }
         }
+        let mean_contacts = acc.contacts as f64 * per_step;
         let inv_v = 1.0 / self.run.volume;
         for a in 0..3 {
             for b in 0..3 {
@@ -1123,14 +1159,14 @@ impl Simulation {
             strain: self.strain(),
             kinetic: Stress::from_pressure_tensor(&pk),
             contact: Stress::from_pressure_tensor(&pc),
-            contacts,
-            coordination: 2.0 * contacts as f64 / p.len() as f64,
-            mean_overlap_over_d: if contacts > 0 {
-                sum_x / contacts as f64 / d
+            contacts: mean_contacts,
+            coordination: 2.0 * mean_contacts / p.len() as f64,
+            mean_overlap_over_d: if acc.contacts > 0 {
+                acc.overlap_sum / acc.contacts as f64 / d
             } else {
                 0.0
             },
-            max_overlap_over_d: max_x / d,
+            max_overlap_over_d: acc.overlap_max / d,
             fluctuation_energy: fluct,
             ended_contacts: self.ended.count,
             ended_contact_steps: self.ended.steps,

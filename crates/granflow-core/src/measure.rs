@@ -83,7 +83,10 @@ impl Stress {
     }
 }
 
-/// One sample of the time series, taken at the end of a step.
+/// One sample of the time series, taken at the end of a step. The kinetic
+/// stress and fluctuation energy are instantaneous; the contact stress,
+/// contact count, coordination and overlaps are averages over every step
+/// since the previous sample (so no collision between samples is missed).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Sample {
     /// Step number.
@@ -94,15 +97,16 @@ pub struct Sample {
     pub strain: f64,
     /// Kinetic (streaming) stress (Pa).
     pub kinetic: Stress,
-    /// Contact stress (Pa).
+    /// Contact stress (Pa), averaged over every step since the previous sample.
     pub contact: Stress,
-    /// Number of touching pairs.
-    pub contacts: usize,
-    /// Coordination number `2 contacts / N`.
+    /// Number of touching pairs, averaged over every step since the previous sample.
+    pub contacts: f64,
+    /// Coordination number `2 contacts / N` (interval average).
     pub coordination: f64,
-    /// Mean overlap of touching pairs over the mean diameter D (0 without contacts).
+    /// Mean overlap of touching pairs over the mean diameter D, over all
+    /// contacts of all steps since the previous sample (0 without contacts).
     pub mean_overlap_over_d: f64,
-    /// Largest overlap over D.
+    /// Largest overlap over D in the interval since the previous sample.
     pub max_overlap_over_d: f64,
     /// Fluctuation kinetic energy `sum m u'^2 / 2` (J).
     pub fluctuation_energy: f64,
