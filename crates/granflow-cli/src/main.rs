@@ -1,5 +1,6 @@
 //! `granflow`: the command line of the granflow DEM simulator.
 //!
+//! * `granflow run CASE.toml [--out DIR] [--set KEY=VALUE ...] [--threads N] [--quiet]` — one simulation.
 //! * `granflow collide [law options] --v0 V [--json]` — one two-body collision.
 //! * `granflow calibrate [law options] --restitution E [--v0 V] [--json]` — damping for a target e.
 //!
@@ -7,6 +8,9 @@
 
 mod collide;
 mod error;
+mod output;
+mod progress;
+mod run;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -21,6 +25,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run one sheared-box simulation from a case file; writes summary.json and run.h5.
+    Run(run::RunArgs),
     /// Solve one two-body normal collision (restitution, contact time, extremes).
     #[command(allow_negative_numbers = true)]
     Collide(collide::CollideArgs),
@@ -31,6 +37,7 @@ enum Command {
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Run(a) => run::run(&a),
         Command::Collide(a) => collide::collide(&a),
         Command::Calibrate(a) => collide::calibrate_cmd(&a),
     }

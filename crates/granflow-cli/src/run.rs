@@ -1,0 +1,288 @@
+//! `granflow run CASE.toml [--out DIR] [--set KEY=VALUE ...] [--threads N] [--quiet]`:
+//! one sheared-box simulation (DESIGN.md §2.1).
+//!
+//! Everything the user gave is checked before anything is written: the case
+//! (schema, ranges, `--set`), the engine spec (time-step stability, box), the
+//! thread count and the output directory (created and probed for writing).
+//! Bad input prints `error: <message>` and exits with status 2, leaving no
+//! result files. The run then writes `run.h5.partial` as it goes (series
+//! flushed every [`FLUSH_INTERVAL`], snapshots evenly spaced in strain) and
+//! renames the results to `run.h5` and `summary.json` at the end. A numerical
+//! blow-up keeps what was measured: both files are written with
+//! `"status": "failed"` and the error, and the exit status is 1.
+
+use crate::error::CliError;
+use crate::output::{Hdf5Writer, Paths, RunInfo, SummaryJson, GRANFLOW_VERSION};
+use crate::progress::{format_duration, ProgressBar};
+use clap::Args;
+use granflow_config::{core_invalid, key_position, load_case_file, Case, CaseError};
+use granflow_core::engine::{Simulation, SimulationSpec};
+use granflow_core::measure::Estimate;
+use granflow_core::Error as CoreError;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Longest wall time between two flushes of the HDF5 series.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(2);
+/// Default number of particle snapshots (`output.snapshots`).
+pub const DEFAULT_SNAPSHOTS: u32 = 5;
+
+/// `granflow run`.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The case file (TOML; see configs/ji-shen-2006/).
+    case: PathBuf,
+    /// Output directory [default: runs/<case name>].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Override a case value by its dotted key, e.g. --set flow.solid_fraction=0.5 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Worker threads [default: all cores]; results are bit-identical for any count.
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// A core error raised while building the simulation, as a case-file message
+/// naming the key (bad input) or as a failure.
+fn from_core(case: &Case, e: CoreError) -> CliError {
+    match e {
+        CoreError::InvalidParameter { .. }
+        | CoreError::MissingParameter { .. }
+        | CoreError::ConflictingParameters { .. } => {
+            let (key, message) = core_invalid(e);
+            let key = match key.as_str() {
+                "box_size" => "box.size_in_diameters".to_string(),
+                _ => key,
+            };
+            CliError::Usage(
+                CaseError {
+                    source: case.source.clone(),
+                    position: key_position(&case.text, &key),
+                    key: Some(key),
+                    message,
+                }
+                .to_string(),
+            )
+        }
+        other => CliError::Failed(other.to_string()),
+    }
+}
+
+/// A file-name-safe version of the case name for the default output directory.
+fn dir_name(name: &str) -> String {
+    let s: String = name
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.chars().all(|c| c == '.') {
+        "case".to_string()
+    } else {
+        s
+    }
+}
+
+/// Create `dir` if needed and check that files can be created in it.
+fn prepare_dir(dir: &Path) -> Result<(), CliError> {
+    let shown = dir.display();
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::Usage(format!("cannot create the output directory {shown}: {e}")))?;
+    let probe = dir.join(format!(".granflow-write-check-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map_err(|e| {
+            CliError::Usage(format!("the output directory {shown} is not writable: {e}"))
+        })?;
+    std::fs::remove_file(&probe).map_err(|e| {
+        CliError::Usage(format!(
+            "cannot remove the probe file {}: {e}",
+            probe.display()
+        ))
+    })
+}
+
+/// Run `granflow run`.
+pub fn run(args: &RunArgs) -> Result<(), CliError> {
+    let case = load_case_file(&args.case, &args.set).map_err(|e| CliError::Usage(e.to_string()))?;
+    let (spec, _) = case.to_spec().map_err(|e| CliError::Usage(e.to_string()))?;
+    let threads = match args.threads {
+        Some(0) => {
+            return Err(CliError::Usage(
+                "invalid value 0 for --threads: expected at least 1".into(),
+            ))
+        }
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(dir_name(&case.file.name)));
+    prepare_dir(&out)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| CliError::Failed(format!("cannot start {threads} threads: {e}")))?;
+    pool.install(|| execute(&case, spec, &out, args.quiet))
+}
+
+/// Strains of the snapshots: `n` evenly spaced in [0, target], both ends
+/// included (one snapshot: the final state).
+fn snapshot_strains(n: u32, target: f64) -> Vec<f64> {
+    match n {
+        0 => Vec::new(),
+        1 => vec![target],
+        n => (0..n).map(|k| target * k as f64 / (n - 1) as f64).collect(),
+    }
+}
+
+/// Build, run and write one case (inside the thread pool).
+fn execute(case: &Case, spec: SimulationSpec, out: &Path, quiet: bool) -> Result<(), CliError> {
+    let target = spec.strain;
+    let mut sim = Simulation::new(spec).map_err(|e| from_core(case, e))?;
+    let run = *sim.parameters();
+    let d = run.mean_diameter;
+    let gdot = run.shear_rate_per_s;
+    let paths = Paths::new(out);
+    let mut h5 = Hdf5Writer::create(
+        &paths.hdf5,
+        RunInfo {
+            case_name: &case.file.name,
+            case_toml: &case.text,
+            source: &case.source,
+            stress_scale: 1.0 / (case.file.particles.density * d * d * gdot * gdot),
+        },
+    )?;
+    // The same step count as `run_to_strain` computes for a strain.
+    let strain_per_step = gdot * run.dt;
+    let steps_for = |s: f64| (s / strain_per_step).ceil() as u64;
+    let snapshots = snapshot_strains(
+        case.file.output.snapshots.unwrap_or(DEFAULT_SNAPSHOTS),
+        target,
+    );
+    let mut bar = ProgressBar::new(!quiet, target, sim.n_particles());
+    bar.update(sim.steps(), sim.strain());
+    let mut last_flush = Instant::now();
+    let mut failure = None;
+    // Segments end at the snapshot strains (and at the target); inside a
+    // segment the progress callback stops `run_to_strain` every
+    // FLUSH_INTERVAL so that the series reach the file.
+    let mut ends: Vec<f64> = snapshots.clone();
+    if ends.last() != Some(&target) {
+        ends.push(target);
+    }
+    'run: for (k, &end) in ends.iter().enumerate() {
+        while sim.steps() < steps_for(end) {
+            let r = sim.run_to_strain(end, |p| {
+                bar.update(p.step, p.strain);
+                if last_flush.elapsed() >= FLUSH_INTERVAL {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            });
+            h5.append(sim.samples())?;
+            last_flush = Instant::now();
+            if let Err(e) = r {
+                failure = Some(e);
+                break 'run;
+            }
+        }
+        if k < snapshots.len() {
+            h5.snapshot(&sim)?;
+        }
+    }
+    h5.append(sim.samples())?;
+    bar.finish();
+    let summary = sim.summary();
+    let message = failure.as_ref().map(|e| e.to_string());
+    let text = SummaryJson {
+        case: &case.file.name,
+        status: if failure.is_some() {
+            "failed"
+        } else {
+            "completed"
+        },
+        error: message.as_deref(),
+        granflow_version: GRANFLOW_VERSION,
+        source: &case.source,
+        summary: &summary,
+    }
+    .to_text()?;
+    h5.finish(&text)?;
+    crate::output::write_atomic(&paths.summary, &text)?;
+    if let Some(m) = message {
+        return Err(CliError::Failed(format!(
+            "{m} (measurements so far written to {} and {})",
+            paths.summary.display(),
+            paths.hdf5.display()
+        )));
+    }
+    print_summary(case, &summary, &paths);
+    Ok(())
+}
+
+fn pm(e: &Estimate) -> String {
+    format!("{:.5} ± {:.5}", e.mean, e.std_err)
+}
+
+fn print_summary(case: &Case, s: &granflow_core::engine::Summary, paths: &Paths) {
+    println!("case          {} ({})", case.file.name, case.source);
+    println!(
+        "particles     {}   law {}   phi {}   S {}",
+        s.n_particles, s.law.name, s.solid_fraction, s.shear_rate
+    );
+    println!(
+        "steps         {}   strain {:.4}   dt {:.4e} s",
+        s.steps, s.strain, s.dt
+    );
+    println!(
+        "wall time     {:.2} s ({})   {:.3e} particle-steps/s on {} thread{}",
+        s.wall_seconds,
+        format_duration(s.wall_seconds),
+        s.particle_steps_per_second,
+        s.threads,
+        if s.threads == 1 { "" } else { "s" }
+    );
+    println!(
+        "steady from   strain {:.3} ({} of {} samples)",
+        s.steady_start_strain, s.steady_samples, s.samples
+    );
+    println!("tau*_xy       {}", pm(&s.tau_xy));
+    println!("tau*_yy       {}", pm(&s.tau_yy));
+    println!("coordination  {}", pm(&s.coordination));
+    println!("summary       {}", paths.summary.display());
+    println!("hdf5          {}", paths.hdf5.display());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn snapshots_include_both_ends() {
+        assert_eq!(snapshot_strains(0, 2.0), Vec::<f64>::new());
+        assert_eq!(snapshot_strains(1, 2.0), vec![2.0]);
+        assert_eq!(snapshot_strains(3, 2.0), vec![0.0, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn directory_names_are_safe() {
+        assert_eq!(dir_name("ji-shen-2006-linear"), "ji-shen-2006-linear");
+        assert_eq!(dir_name("a/b c"), "a_b_c");
+        assert_eq!(dir_name(".."), "case");
+    }
+}
