@@ -135,7 +135,8 @@ pub fn load_case(text: &str, source: &str, overrides: &[String]) -> Result<Case,
     let effective = doc.to_string();
     let file: CaseFile = toml::from_str(&effective).map_err(|e| {
         let pos = e.span().map(|s| position(&effective, s.start));
-        err(pos, None, e.message().trim().to_string())
+        let key = e.span().and_then(|s| key_at(&effective, s.start));
+        err(pos, key, e.message().trim().to_string())
     })?;
     if let Err((key, message)) = validate(&file) {
         let pos = key_position(&effective, &key);
@@ -160,13 +161,46 @@ pub fn load_case_file(path: &std::path::Path, overrides: &[String]) -> Result<Ca
     load_case(&text, &source, overrides)
 }
 
-/// Position of the key at dotted `path` in `text` (the innermost key found).
+/// The dotted path of the innermost key whose value contains byte offset `at`
+/// (for type errors, which carry a position but no key).
+fn key_at(text: &str, at: usize) -> Option<String> {
+    let doc = ImDocument::parse(text.to_string()).ok()?;
+    let mut table: &dyn toml_edit::TableLike = doc.as_table();
+    let mut path: Vec<String> = Vec::new();
+    'descend: loop {
+        for (key, item) in table.iter() {
+            let inside = item
+                .span()
+                .is_some_and(|s| s.start <= at && at < s.end.max(s.start + 1));
+            let on_key = table
+                .key(key)
+                .and_then(|k| k.span())
+                .is_some_and(|s| s.start <= at && at < s.end);
+            if inside || on_key {
+                path.push(key.to_string());
+                match item {
+                    Item::Table(t) if inside => table = t,
+                    Item::Value(Value::InlineTable(t)) if inside => table = t,
+                    _ => break 'descend,
+                }
+                continue 'descend;
+            }
+        }
+        break;
+    }
+    (!path.is_empty()).then(|| path.join("."))
+}
+
+/// Position of the key at dotted `path` in `text`: the innermost key of the
+/// path that exists (a missing key is reported at its table).
 pub fn key_position(text: &str, path: &str) -> Option<(usize, usize)> {
     let doc = ImDocument::parse(text.to_string()).ok()?;
     let mut table: &dyn toml_edit::TableLike = doc.as_table();
     let mut found = None;
     for part in path.split('.') {
-        let (key, item) = table.get_key_value(part)?;
+        let Some((key, item)) = table.get_key_value(part) else {
+            break;
+        };
         found = key
             .span()
             .or_else(|| item.span())
