@@ -563,7 +563,7 @@ seed = 1
         let e = load_case(&text, "g.toml", &[]).unwrap_err();
         assert!(
             e.to_string()
-                .starts_with("g.toml:14:1: unknown field `shear_rat`"),
+                .starts_with("g.toml:14:1: `flow.shear_rat`: unknown field `shear_rat`"),
             "{e}"
         );
         let e = load_case(GOOD, "g.toml", &["flow.solid_fractio=0.5".into()]).unwrap_err();
