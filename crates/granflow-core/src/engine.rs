@@ -51,9 +51,13 @@ use crate::contact::{material, Law, NormalLaw, Tension};
 use crate::domain::LeesEdwards;
 use crate::error::{Error, Result};
 use crate::measure::{self, Estimate, Sample, Stress};
-use crate::neighbor::{Ended, NeighborList, NO_CONTACT};
+use crate::neighbor::{Ended, ImageCode, NeighborList, IMAGE_CODES, NO_CONTACT};
 use crate::particles::Particles;
 use crate::scene::{self, PackingOptions, PackingReport, Rng, SizeDistribution};
+
+/// Length of the image shift table (a power of two >= [`IMAGE_CODES`], so
+/// that a masked code needs no bounds check).
+const IMAGE_TABLE: usize = 64;
 
 /// Particles per parallel chunk (fixed, so results do not depend on threads).
 pub const PARTICLE_CHUNK: usize = 128;
@@ -552,164 +556,268 @@ impl ContactAccumulator {
     }
 }
 
+/// Everything the pair kernel reads (module docs, "One step").
 struct PairCtx<'a, L> {
     law: L,
     clamped: bool,
-    dom: LeesEdwards,
-    /// Positions and radius packed per particle (one 32-byte load per member).
+    /// Image shift table `[S_x, S_y, S_z, k gdot Ly]` per image code.
+    shift: &'a [[f64; 4]; IMAGE_TABLE],
+    /// Unwrapped positions and radius packed per particle (one 32-byte load).
     xr: &'a [[f64; 4]],
     vel: &'a [[f64; 3]],
+    pair: &'a [[u32; 2]],
+    code: &'a [u8],
+    row_start: &'a [u32],
     step: u64,
 }
 
-/// Kick, drift, periodize and accumulate the non-affine displacement of one chunk.
+/// Pair forces of the rows of particles `first..first + f_row.len()` of the
+/// half list: each pair's force on its first particle goes to `f_pair` and
+/// is summed, in row order, into `f_row` (module docs). `births` and
+/// `f_pair` are the slices of those rows' pairs.
+///
+/// With `SCATTER` (one thread) `out` is the whole force array, already
+/// holding `0 - sum_{p: i second} f_pair[p]` from the rows before (in pair
+/// order), and the row sum is added to it; otherwise `out` holds the chunk's
+/// row sums and [`particle_pass`] gathers the rest in the same order, so
+/// both give the same bits.
+fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
+    ctx: &PairCtx<'_, L>,
+    rows: std::ops::Range<usize>,
+    out: &mut [[f64; 3]],
+    f_pair: &mut [[f64; 3]],
+    births: &mut [u64],
+) -> PairStats {
+    let mut st = PairStats::default();
+    // Symmetric virial: xx, xy, xz, yy, yz, zz.
+    let mut w = [0.0f64; 6];
+    let first = rows.start;
+    let p0 = ctx.row_start[first] as usize;
+    let base = if SCATTER { 0 } else { first };
+    for i in rows {
+        let (pa, pb) = (ctx.row_start[i] as usize, ctx.row_start[i + 1] as usize);
+        let a = ctx.xr[i];
+        let vi = ctx.vel[i];
+        let mut acc = [0.0f64; 3];
+        let fps = &mut f_pair[pa - p0..pb - p0];
+        for (((pr, &code), fp), p) in ctx.pair[pa..pb]
+            .iter()
+            .zip(&ctx.code[pa..pb])
+            .zip(fps.iter_mut())
+            .zip(pa..)
+        {
+            let j = pr[1] as usize;
+            let s = &ctx.shift[code as usize & (IMAGE_TABLE - 1)];
+            let b = &ctx.xr[j];
+            let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let reach = a[3] + b[3];
+            let mut touching = false;
+            if r2 < reach * reach {
+                let dist = r2.sqrt();
+                let x = reach - dist;
+                let inv = 1.0 / dist;
+                let n = [d[0] * inv, d[1] * inv, d[2] * inv];
+                let vj = &ctx.vel[j];
+                let dv = [vi[0] - vj[0] - s[3], vi[1] - vj[1], vi[2] - vj[2]];
+                let xdot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2]);
+                let raw = ctx.law.force(x, xdot);
+                let fm = if ctx.clamped { raw.max(0.0) } else { raw };
+                touching = !ctx.clamped || raw > 0.0;
+                let f = [fm * n[0], fm * n[1], fm * n[2]];
+                *fp = f;
+                acc[0] += f[0];
+                acc[1] += f[1];
+                acc[2] += f[2];
+                if SCATTER {
+                    let o = &mut out[j];
+                    o[0] -= f[0];
+                    o[1] -= f[1];
+                    o[2] -= f[2];
+                }
+                if touching {
+                    st.contacts += 1;
+                    st.overlap_sum += x;
+                    st.overlap_max = st.overlap_max.max(x);
+                    w[0] += d[0] * f[0];
+                    w[1] += d[0] * f[1];
+                    w[2] += d[0] * f[2];
+                    w[3] += d[1] * f[1];
+                    w[4] += d[1] * f[2];
+                    w[5] += d[2] * f[2];
+                }
+                // Safety check without a division on the common path.
+                let rmin = a[3].min(b[3]);
+                if x > MAX_OVERLAP_OVER_RADIUS * rmin || x.is_nan() {
+                    let ratio = x / rmin;
+                    if ratio > st.worst || ratio.is_nan() {
+                        st.worst = if ratio.is_nan() { f64::INFINITY } else { ratio };
+                        st.worst_pair = p;
+                    }
+                }
+            } else {
+                *fp = [0.0; 3];
+            }
+            if TRACK {
+                let b = &mut births[p - p0];
+                if touching {
+                    if *b == NO_CONTACT {
+                        *b = ctx.step;
+                    }
+                } else if *b != NO_CONTACT {
+                    st.ended += 1;
+                    st.ended_steps += ctx.step - *b;
+                    *b = NO_CONTACT;
+                }
+            }
+        }
+        let o = &mut out[i - base];
+        if SCATTER {
+            o[0] += acc[0];
+            o[1] += acc[1];
+            o[2] += acc[2];
+        } else {
+            *o = acc;
+        }
+    }
+    st.virial = [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]];
+    st
+}
+
+// What one particle pass does after the pair forces:
+/// gather the forces into accelerations, no kick (initial forces);
+const GATHER: u8 = 0;
+/// gather and the closing half kick of the step;
+const GATHER_KICK: u8 = 1;
+/// gather, closing half kick, then the opening half kick and drift of the
+/// next step (the same operations in the same order as two passes);
+const GATHER_KICK_DRIFT: u8 = 2;
+/// opening half kick and drift with the stored accelerations.
+const KICK_DRIFT: u8 = 3;
+
+/// Arrays of one chunk of particles for [`particle_pass`].
+struct ParticleChunk<'a> {
+    first: usize,
+    f_row: &'a [[f64; 3]],
+    inv_mass: &'a [f64],
+    vel: &'a mut [[f64; 3]],
+    acc: &'a mut [[f64; 3]],
+    xr: &'a mut [[f64; 4]],
+    disp: &'a mut [[f64; 3]],
+}
+
+/// Gather the pair forces of a chunk of particles (`f_row[i] - sum_{p: i
+/// second} f_pair[p]`, incidence lists in pair order), kick, and drift the
+/// unwrapped positions, accumulating the non-affine displacements (module
+/// docs of [`crate::neighbor`]); returns the chunk's largest displacement
+/// and its first non-finite particle.
 #[allow(clippy::too_many_arguments)]
-fn kick_drift_chunk(
-    dom: &LeesEdwards,
+fn particle_pass<const PASS: u8>(
+    scattered: bool,
+    gdot: f64,
+    half_ly: f64,
     half_dt: f64,
     dt: f64,
-    first: usize,
-    pos: &mut [[f64; 3]],
-    vel: &mut [[f64; 3]],
-    acc: &[[f64; 3]],
-    disp: &mut [[f64; 3]],
-    xr: &mut [[f64; 4]],
+    f_pair: &[[f64; 3]],
+    jinc_start: &[u32],
+    jinc: &[u32],
+    c: ParticleChunk<'_>,
 ) -> DriftStats {
     use crate::integrate::{drift, kick};
     let mut st = DriftStats::default();
     let mut max2 = 0.0f64;
-    for (k, (((r, v), (a, d)), xr)) in pos
+    let gather = PASS != KICK_DRIFT;
+    let first_kick = PASS == GATHER_KICK || PASS == GATHER_KICK_DRIFT;
+    let drifts = PASS == GATHER_KICK_DRIFT || PASS == KICK_DRIFT;
+    for (k, ((((v, a), r), d), im)) in c
+        .vel
         .iter_mut()
-        .zip(vel.iter_mut())
-        .zip(acc.iter().zip(disp.iter_mut()))
-        .zip(xr.iter_mut())
+        .zip(c.acc.iter_mut())
+        .zip(c.xr.iter_mut())
+        .zip(c.disp.iter_mut())
+        .zip(c.inv_mass)
         .enumerate()
     {
-        let u = dom.mean_velocity(r[1]);
-        v[0] = kick(v[0], a[0], half_dt);
-        v[1] = kick(v[1], a[1], half_dt);
-        v[2] = kick(v[2], a[2], half_dt);
-        d[0] += (v[0] - u) * dt;
-        d[1] += v[1] * dt;
-        d[2] += v[2] * dt;
-        r[0] = drift(r[0], v[0], dt);
-        r[1] = drift(r[1], v[1], dt);
-        r[2] = drift(r[2], v[2], dt);
-        dom.periodize(r, v);
-        xr[0] = r[0];
-        xr[1] = r[1];
-        xr[2] = r[2];
-        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        if d2 > max2 {
-            max2 = d2;
+        let i = c.first + k;
+        if gather {
+            let f = if scattered {
+                c.f_row[k]
+            } else {
+                let mut f = [0.0f64; 3];
+                for &p in &jinc[jinc_start[i] as usize..jinc_start[i + 1] as usize] {
+                    let fp = &f_pair[p as usize];
+                    f[0] -= fp[0];
+                    f[1] -= fp[1];
+                    f[2] -= fp[2];
+                }
+                let r = &c.f_row[k];
+                [f[0] + r[0], f[1] + r[1], f[2] + r[2]]
+            };
+            a[0] = f[0] * im;
+            a[1] = f[1] * im;
+            a[2] = f[2] * im;
         }
-        let finite = r.iter().chain(v.iter()).all(|c| c.is_finite());
-        if !finite && st.bad.is_none() {
-            st.bad = Some(first + k);
+        if first_kick {
+            v[0] = kick(v[0], a[0], half_dt);
+            v[1] = kick(v[1], a[1], half_dt);
+            v[2] = kick(v[2], a[2], half_dt);
+        }
+        if drifts {
+            let u = gdot * (r[1] - half_ly);
+            v[0] = kick(v[0], a[0], half_dt);
+            v[1] = kick(v[1], a[1], half_dt);
+            v[2] = kick(v[2], a[2], half_dt);
+            d[0] += (v[0] - u) * dt;
+            d[1] += v[1] * dt;
+            d[2] += v[2] * dt;
+            r[0] = drift(r[0], v[0], dt);
+            r[1] = drift(r[1], v[1], dt);
+            r[2] = drift(r[2], v[2], dt);
+            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            max2 = max2.max(d2);
+            // A NaN or infinity anywhere makes the sum non-finite.
+            let sum = r[0] + r[1] + r[2] + v[0] + v[1] + v[2];
+            if !sum.is_finite() && st.bad.is_none() {
+                st.bad = Some(i);
+            }
         }
     }
     st.max_disp = max2.sqrt();
     st
 }
 
-/// Pair forces of one chunk of the half list (module docs).
-fn pair_chunk<L: NormalLaw, const TRACK: bool>(
+/// Pair forces of chunks `lo..hi` (of [`PARTICLE_CHUNK`] rows) on the rayon
+/// pool: recursive halving at chunk boundaries, so the row sums, pair forces
+/// and per-chunk statistics do not depend on the number of threads, and
+/// nothing is allocated. `f_row`, `f_pair`, `births` and `stats` start at
+/// chunk `lo`.
+fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool>(
     ctx: &PairCtx<'_, L>,
-    first: usize,
-    pairs: &[[u32; 2]],
-    f: &mut [[f64; 3]],
+    lo: usize,
+    hi: usize,
+    f_row: &mut [[f64; 3]],
+    f_pair: &mut [[f64; 3]],
     births: &mut [u64],
-) -> PairStats {
-    let mut st = PairStats::default();
-    for (k, (p, fp)) in pairs.iter().zip(f.iter_mut()).enumerate() {
-        let (i, j) = (p[0] as usize, p[1] as usize);
-        let (a, b) = (&ctx.xr[i], &ctx.xr[j]);
-        let (d, img) = ctx.dom.separation(&[a[0], a[1], a[2]], &[b[0], b[1], b[2]]);
-        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        let (ri, rj) = (a[3], b[3]);
-        let reach = ri + rj;
-        let mut touching = false;
-        if r2 < reach * reach {
-            let dist = r2.sqrt();
-            let x = reach - dist;
-            let inv = 1.0 / dist;
-            let n = [d[0] * inv, d[1] * inv, d[2] * inv];
-            let dv = ctx.dom.relative_velocity(&ctx.vel[i], &ctx.vel[j], img);
-            let xdot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2]);
-            let raw = ctx.law.force(x, xdot);
-            let fm = if ctx.clamped { raw.max(0.0) } else { raw };
-            touching = !ctx.clamped || raw > 0.0;
-            *fp = [fm * n[0], fm * n[1], fm * n[2]];
-            if touching {
-                st.contacts += 1;
-                st.overlap_sum += x;
-                st.overlap_max = st.overlap_max.max(x);
-                for (row, da) in st.virial.iter_mut().zip(&d) {
-                    row[0] += da * fp[0];
-                    row[1] += da * fp[1];
-                    row[2] += da * fp[2];
-                }
-            }
-            // Safety check without a division on the common path.
-            if x > MAX_OVERLAP_OVER_RADIUS * ri.min(rj) || x.is_nan() {
-                let ratio = x / ri.min(rj);
-                if ratio > st.worst || ratio.is_nan() {
-                    st.worst = if ratio.is_nan() { f64::INFINITY } else { ratio };
-                    st.worst_pair = first + k;
-                }
-            }
-        } else {
-            *fp = [0.0; 3];
-        }
-        if TRACK {
-            let b = &mut births[k];
-            if touching {
-                if *b == NO_CONTACT {
-                    *b = ctx.step;
-                }
-            } else if *b != NO_CONTACT {
-                st.ended += 1;
-                st.ended_steps += ctx.step - *b;
-                *b = NO_CONTACT;
-            }
-        }
-    }
-    st
-}
-
-/// Gather the pair forces of one chunk of particles and apply the second half kick.
-#[allow(clippy::too_many_arguments)]
-fn gather_chunk(
-    first: usize,
-    half_dt: f64,
-    f_pair: &[[f64; 3]],
-    row_start: &[u32],
-    jinc_start: &[u32],
-    jinc: &[u32],
-    inv_mass: &[f64],
-    vel: &mut [[f64; 3]],
-    acc: &mut [[f64; 3]],
+    stats: &mut [PairStats],
 ) {
-    use crate::integrate::kick;
-    for (k, ((v, a), im)) in vel.iter_mut().zip(acc.iter_mut()).zip(inv_mass).enumerate() {
-        let i = first + k;
-        let mut f = [0.0f64; 3];
-        for fp in &f_pair[row_start[i] as usize..row_start[i + 1] as usize] {
-            f[0] += fp[0];
-            f[1] += fp[1];
-            f[2] += fp[2];
-        }
-        for &p in &jinc[jinc_start[i] as usize..jinc_start[i + 1] as usize] {
-            let fp = &f_pair[p as usize];
-            f[0] -= fp[0];
-            f[1] -= fp[1];
-            f[2] -= fp[2];
-        }
-        for c in 0..3 {
-            a[c] = f[c] * im;
-            v[c] = kick(v[c], a[c], half_dt);
-        }
+    let n = ctx.xr.len();
+    if hi - lo == 1 {
+        let rows = lo * PARTICLE_CHUNK..(hi * PARTICLE_CHUNK).min(n);
+        stats[0] = pair_rows::<L, TRACK, false>(ctx, rows, f_row, f_pair, births);
+        return;
     }
+    let mid = (lo + hi) / 2;
+    let rs = ctx.row_start;
+    let split_row = mid * PARTICLE_CHUNK - lo * PARTICLE_CHUNK;
+    let split_pair = (rs[mid * PARTICLE_CHUNK] - rs[lo * PARTICLE_CHUNK]) as usize;
+    let (r0, r1) = f_row.split_at_mut(split_row);
+    let (p0, p1) = f_pair.split_at_mut(split_pair);
+    let (b0, b1) = births.split_at_mut(if TRACK { split_pair } else { 0 });
+    let (s0, s1) = stats.split_at_mut(mid - lo);
+    rayon::join(
+        || pair_chunks_parallel::<L, TRACK>(ctx, lo, mid, r0, p0, b0, s0),
+        || pair_chunks_parallel::<L, TRACK>(ctx, mid, hi, r1, p1, b1, s1),
+    );
 }
 
 /// Call `$body` with `$l` bound to the concrete law inside `$law` (one match per call).
@@ -728,11 +836,19 @@ macro_rules! with_law {
 pub struct Simulation {
     spec: SimulationSpec,
     run: RunParameters,
+    /// Public state: positions inside the box, laboratory velocities
+    /// (updated by [`Simulation::publish`] whenever a call returns).
     particles: Particles,
     domain: LeesEdwards,
     nl: NeighborList,
+    /// Working positions (unwrapped since the last build) and radii.
     xr: Vec<[f64; 4]>,
+    /// Working velocities (no Lees–Edwards jump since the last build).
+    vel: Vec<[f64; 3]>,
     f_pair: Vec<[f64; 3]>,
+    f_row: Vec<[f64; 3]>,
+    shift: [[f64; 4]; IMAGE_TABLE],
+    build_step: u64,
     drift_stats: Vec<DriftStats>,
     pair_stats: Vec<PairStats>,
     contact_sums: ContactAccumulator,
@@ -787,7 +903,11 @@ impl Simulation {
             domain,
             nl,
             xr: Vec::new(),
+            vel: Vec::new(),
             f_pair: Vec::new(),
+            f_row: Vec::new(),
+            shift: [[0.0; 4]; IMAGE_TABLE],
+            build_step: 0,
             drift_stats: Vec::new(),
             pair_stats: Vec::new(),
             contact_sums: ContactAccumulator::default(),
@@ -802,17 +922,9 @@ impl Simulation {
         Ok(sim)
     }
 
-    /// Rebuild the list and recompute forces and accelerations for the
-    /// current positions and velocities (after an external change of state).
+    /// Reload the working state from the public one, rebuild the list and
+    /// recompute forces and accelerations (after an external change of state).
     fn refresh_forces(&mut self) -> Result<()> {
-        let e = self.nl.rebuild(
-            &self.domain,
-            &self.particles.position,
-            &self.particles.radius,
-            self.step,
-        );
-        self.ended.count += e.count;
-        self.ended.steps += e.steps;
         let n = self.particles.len();
         self.xr.clear();
         self.xr.extend(
@@ -822,23 +934,73 @@ impl Simulation {
                 .zip(&self.particles.radius)
                 .map(|(p, r)| [p[0], p[1], p[2], *r]),
         );
+        self.vel.clear();
+        self.vel.extend_from_slice(&self.particles.velocity);
+        self.f_row.resize(n, [0.0; 3]);
         self.drift_stats
             .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
+        let parallel = rayon::current_num_threads() > 1;
+        self.rebuild(parallel);
         let track = self.spec.track_contact_durations;
         let law = self.spec.law;
         with_law!(law, l => if track {
-            self.forces::<_, true>(l)
+            self.pair_forces::<_, true>(l, parallel)
         } else {
-            self.forces::<_, false>(l)
-        })
+            self.pair_forces::<_, false>(l, parallel)
+        })?;
+        self.particle_pass::<GATHER>(parallel);
+        self.publish();
+        Ok(())
     }
 
-    /// Pair forces (into `f_pair`) and their gather into accelerations
-    /// (without kicking); the safety check on overlaps.
-    fn forces<L: NormalLaw, const TRACK: bool>(&mut self, law: L) -> Result<()> {
-        self.pair_forces::<L, TRACK>(law, rayon::current_num_threads() > 1)?;
-        self.gather(0.0, rayon::current_num_threads() > 1);
-        Ok(())
+    /// Wrap the working state into the box (Lees–Edwards rules) and rebuild
+    /// the neighbour list from it.
+    fn rebuild(&mut self, parallel: bool) {
+        let dom = self.domain;
+        for (r, v) in self.xr.iter_mut().zip(self.vel.iter_mut()) {
+            let mut p = [r[0], r[1], r[2]];
+            dom.periodize(&mut p, v);
+            r[0] = p[0];
+            r[1] = p[1];
+            r[2] = p[2];
+        }
+        let e = self
+            .nl
+            .rebuild_packed(&self.domain, &self.xr, self.step, parallel);
+        self.ended.count += e.count;
+        self.ended.steps += e.steps;
+        self.build_step = self.step;
+        self.update_shifts();
+    }
+
+    /// The image shift table at the current step (see [`ImageCode`]): the
+    /// offset advances continuously from its value at the build.
+    fn update_shifts(&mut self) {
+        let l = self.domain.length();
+        let jump = self.domain.velocity_jump();
+        let off =
+            self.nl.build_offset + jump * ((self.step - self.build_step) as f64 * self.run.dt);
+        for (c, s) in self.shift.iter_mut().enumerate().take(IMAGE_CODES) {
+            let ic = ImageCode::unpack(c as u8);
+            let (k, m, n) = (ic.k as f64, ic.m as f64, ic.n as f64);
+            *s = [k * off + m * l[0], k * l[1], n * l[2], k * jump];
+        }
+    }
+
+    /// Copy the working state into the public one, in the box.
+    fn publish(&mut self) {
+        let dom = self.domain;
+        let p = &mut self.particles;
+        for ((r, v), (pos, vel)) in self
+            .xr
+            .iter()
+            .zip(&self.vel)
+            .zip(p.position.iter_mut().zip(p.velocity.iter_mut()))
+        {
+            *pos = [r[0], r[1], r[2]];
+            *vel = *v;
+            dom.periodize(pos, vel);
+        }
     }
 
     fn pair_forces<L: NormalLaw, const TRACK: bool>(
@@ -847,63 +1009,50 @@ impl Simulation {
         parallel: bool,
     ) -> Result<()> {
         let np = self.nl.pair.len();
+        let n = self.xr.len();
+        let n_chunks = n.div_ceil(PARTICLE_CHUNK);
         self.f_pair.resize(np, [0.0; 3]);
         self.pair_stats
-            .resize(np.div_ceil(PAIR_CHUNK).max(1), PairStats::default());
+            .resize(n_chunks.max(1), PairStats::default());
         let ctx = PairCtx {
             law,
             clamped: self.spec.tension == Tension::Clamped,
-            dom: self.domain,
+            shift: &self.shift,
             xr: &self.xr,
-            vel: &self.particles.velocity,
+            vel: &self.vel,
+            pair: &self.nl.pair,
+            code: &self.nl.code,
+            row_start: &self.nl.row_start,
             step: self.step,
         };
-        let pairs = &self.nl.pair;
-        let births = &mut self.nl.birth;
-        let f = &mut self.f_pair;
-        let stats = &mut self.pair_stats;
+        let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
         if parallel {
-            if TRACK {
-                pairs
-                    .par_chunks(PAIR_CHUNK)
-                    .zip(f.par_chunks_mut(PAIR_CHUNK))
-                    .zip(births.par_chunks_mut(PAIR_CHUNK))
-                    .zip(stats.par_iter_mut())
-                    .enumerate()
-                    .for_each(|(c, (((p, f), b), s))| {
-                        *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, b);
-                    });
-            } else {
-                pairs
-                    .par_chunks(PAIR_CHUNK)
-                    .zip(f.par_chunks_mut(PAIR_CHUNK))
-                    .zip(stats.par_iter_mut())
-                    .enumerate()
-                    .for_each(|(c, ((p, f), s))| {
-                        *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, &mut []);
-                    });
-            }
-        } else if TRACK {
-            for (c, (((p, f), b), s)) in pairs
-                .chunks(PAIR_CHUNK)
-                .zip(f.chunks_mut(PAIR_CHUNK))
-                .zip(births.chunks_mut(PAIR_CHUNK))
-                .zip(stats.iter_mut())
-                .enumerate()
-            {
-                *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, b);
-            }
+            pair_chunks_parallel::<L, TRACK>(
+                &ctx,
+                0,
+                n_chunks,
+                &mut self.f_row,
+                &mut self.f_pair,
+                births,
+                &mut self.pair_stats[..n_chunks],
+            );
         } else {
-            for (c, ((p, f), s)) in pairs
-                .chunks(PAIR_CHUNK)
-                .zip(f.chunks_mut(PAIR_CHUNK))
-                .zip(stats.iter_mut())
-                .enumerate()
-            {
-                *s = pair_chunk::<L, TRACK>(&ctx, c * PAIR_CHUNK, p, f, &mut []);
+            // One thread: scatter into the force array (same bits).
+            self.f_row.iter_mut().for_each(|f| *f = [0.0; 3]);
+            let rs = &self.nl.row_start;
+            let mut f_rest: &mut [[f64; 3]] = &mut self.f_pair;
+            let mut b_rest = births;
+            for (c, st) in self.pair_stats[..n_chunks].iter_mut().enumerate() {
+                let rows = c * PARTICLE_CHUNK..((c + 1) * PARTICLE_CHUNK).min(n);
+                let len = (rs[rows.end] - rs[rows.start]) as usize;
+                let (fp, f_tail) = std::mem::take(&mut f_rest).split_at_mut(len);
+                f_rest = f_tail;
+                let (b, b_tail) =
+                    std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
+                b_rest = b_tail;
+                *st = pair_rows::<L, TRACK, true>(&ctx, rows, &mut self.f_row, fp, b);
             }
         }
-        let n_chunks = np.div_ceil(PAIR_CHUNK);
         let mut worst = PairStats::default();
         for s in &self.pair_stats[..n_chunks] {
             self.ended.count += s.ended;
@@ -914,6 +1063,7 @@ impl Simulation {
             }
         }
         if worst.worst > MAX_OVERLAP_OVER_RADIUS {
+            self.publish();
             let [i, j] = self.nl.pair[worst.worst_pair];
             let (i, j) = (i as usize, j as usize);
             let (d, _) = self
@@ -932,86 +1082,67 @@ impl Simulation {
         Ok(())
     }
 
-    fn gather(&mut self, half_dt: f64, parallel: bool) {
+    /// One particle pass ([`Pass`]) over all particles, in fixed chunks;
+    /// returns the first non-finite particle of a drift.
+    fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
+        let (half_dt, dt) = (0.5 * self.run.dt, self.run.dt);
+        let gdot = self.domain.shear_rate();
+        let half_ly = 0.5 * self.domain.length()[1];
         let f_pair = &self.f_pair;
-        let row_start = &self.nl.row_start;
         let jinc_start = &self.nl.jinc_start;
         let jinc = &self.nl.jinc;
         let p = &mut self.particles;
+        let run = |c: usize, fr, im, v, a, x, d| {
+            particle_pass::<PASS>(
+                !parallel,
+                gdot,
+                half_ly,
+                half_dt,
+                dt,
+                f_pair,
+                jinc_start,
+                jinc,
+                ParticleChunk {
+                    first: c * PARTICLE_CHUNK,
+                    f_row: fr,
+                    inv_mass: im,
+                    vel: v,
+                    acc: a,
+                    xr: x,
+                    disp: d,
+                },
+            )
+        };
         if parallel {
-            p.velocity
-                .par_chunks_mut(PARTICLE_CHUNK)
-                .zip(p.acceleration.par_chunks_mut(PARTICLE_CHUNK))
+            self.f_row
+                .par_chunks(PARTICLE_CHUNK)
                 .zip(p.inv_mass.par_chunks(PARTICLE_CHUNK))
+                .zip(self.vel.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(p.acceleration.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(self.xr.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(self.nl.disp.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(self.drift_stats.par_iter_mut())
                 .enumerate()
-                .for_each(|(c, ((v, a), im))| {
-                    gather_chunk(
-                        c * PARTICLE_CHUNK,
-                        half_dt,
-                        f_pair,
-                        row_start,
-                        jinc_start,
-                        jinc,
-                        im,
-                        v,
-                        a,
-                    )
+                .for_each(|(c, ((((((fr, im), v), a), x), d), s))| {
+                    *s = run(c, fr, im, v, a, x, d);
                 });
         } else {
-            for (c, ((v, a), im)) in p
-                .velocity
-                .chunks_mut(PARTICLE_CHUNK)
-                .zip(p.acceleration.chunks_mut(PARTICLE_CHUNK))
+            for (c, ((((((fr, im), v), a), x), d), s)) in self
+                .f_row
+                .chunks(PARTICLE_CHUNK)
                 .zip(p.inv_mass.chunks(PARTICLE_CHUNK))
+                .zip(self.vel.chunks_mut(PARTICLE_CHUNK))
+                .zip(p.acceleration.chunks_mut(PARTICLE_CHUNK))
+                .zip(self.xr.chunks_mut(PARTICLE_CHUNK))
+                .zip(self.nl.disp.chunks_mut(PARTICLE_CHUNK))
+                .zip(self.drift_stats.iter_mut())
                 .enumerate()
             {
-                gather_chunk(
-                    c * PARTICLE_CHUNK,
-                    half_dt,
-                    f_pair,
-                    row_start,
-                    jinc_start,
-                    jinc,
-                    im,
-                    v,
-                    a,
-                );
+                *s = run(c, fr, im, v, a, x, d);
             }
         }
-    }
-
-    fn kick_drift(&mut self, parallel: bool) -> Option<usize> {
-        let (half_dt, dt) = (0.5 * self.run.dt, self.run.dt);
-        let dom = self.domain;
-        let p = &mut self.particles;
-        let disp = &mut self.nl.disp;
-        let stats = &mut self.drift_stats;
-        let xr = &mut self.xr;
-        if parallel {
-            p.position
-                .par_chunks_mut(PARTICLE_CHUNK)
-                .zip(p.velocity.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(p.acceleration.par_chunks(PARTICLE_CHUNK))
-                .zip(disp.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(xr.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(stats.par_iter_mut())
-                .enumerate()
-                .for_each(|(c, (((((r, v), a), d), x), s))| {
-                    *s = kick_drift_chunk(&dom, half_dt, dt, c * PARTICLE_CHUNK, r, v, a, d, x);
-                });
-        } else {
-            for (c, (((((r, v), a), d), x), s)) in p
-                .position
-                .chunks_mut(PARTICLE_CHUNK)
-                .zip(p.velocity.chunks_mut(PARTICLE_CHUNK))
-                .zip(p.acceleration.chunks(PARTICLE_CHUNK))
-                .zip(disp.chunks_mut(PARTICLE_CHUNK))
-                .zip(xr.chunks_mut(PARTICLE_CHUNK))
-                .zip(stats.iter_mut())
-                .enumerate()
-            {
-                *s = kick_drift_chunk(&dom, half_dt, dt, c * PARTICLE_CHUNK, r, v, a, d, x);
-            }
+        if PASS == GATHER || PASS == GATHER_KICK {
+            return None;
         }
         let mut max_disp = 0.0f64;
         let mut bad = None;
@@ -1026,42 +1157,58 @@ impl Simulation {
     }
 
     fn advance<L: NormalLaw, const TRACK: bool>(&mut self, law: L, n: u64) -> Result<()> {
+        if n == 0 {
+            return Ok(());
+        }
         let parallel = rayon::current_num_threads() > 1;
-        let half_dt = 0.5 * self.run.dt;
-        for _ in 0..n {
+        // The opening kick and drift of the first step; later ones are
+        // fused into the closing pass of the step before.
+        let mut drifted = self.particle_pass::<KICK_DRIFT>(parallel);
+        let end = self.step + n;
+        let r = loop {
             let next = self.step + 1;
             self.domain.set_time(next as f64 * self.run.dt);
-            if let Some(i) = self.kick_drift(parallel) {
+            if let Some(i) = drifted {
                 self.step = next;
-                return Err(Error::NoConvergence(format!(
+                break Err(Error::NoConvergence(format!(
                     "step {next} (strain {:.4}): particle {i} has a non-finite position or velocity; the integration is unstable: try a smaller dt (a larger contact_time_fraction)",
                     self.strain()
                 )));
             }
+            self.step = next;
             if self
                 .nl
                 .needs_rebuild(self.run.shear_rate_per_s, self.run.dt)
             {
-                let e = self.nl.rebuild(
-                    &self.domain,
-                    &self.particles.position,
-                    &self.particles.radius,
-                    next,
-                );
-                self.ended.count += e.count;
-                self.ended.steps += e.steps;
+                self.rebuild(parallel);
+            } else {
+                self.update_shifts();
             }
-            self.step = next;
-            self.pair_forces::<L, TRACK>(law, parallel)?;
-            let chunks = self.nl.pair.len().div_ceil(PAIR_CHUNK);
+            if let Err(e) = self.pair_forces::<L, TRACK>(law, parallel) {
+                break Err(e);
+            }
+            let chunks = self.xr.len().div_ceil(PARTICLE_CHUNK);
             self.contact_sums.add_step(&self.pair_stats[..chunks]);
-            self.gather(half_dt, parallel);
-            if self.step % self.spec.sample_interval == 0 {
+            let sample = self.step % self.spec.sample_interval == 0;
+            if self.step == end {
+                self.particle_pass::<GATHER_KICK>(parallel);
+                if sample {
+                    let s = self.sample();
+                    self.samples.push(s);
+                }
+                break Ok(());
+            }
+            if sample {
+                self.particle_pass::<GATHER_KICK>(parallel);
                 let s = self.sample();
                 self.samples.push(s);
+                drifted = self.particle_pass::<KICK_DRIFT>(parallel);
+            } else {
+                drifted = self.particle_pass::<GATHER_KICK_DRIFT>(parallel);
             }
-        }
-        Ok(())
+        };
+        self.publish();
+        r
     }
 
     /// Advance `n` steps (sampling every `sample_interval` steps). Uses the
@@ -1122,12 +1269,14 @@ impl Simulation {
 
     /// A sample of the current state (stress, coordination, overlaps).
     fn sample(&mut self) -> Sample {
+        // The working state: the peculiar velocity is continuous across the
+        // sliding boundary, so unwrapped positions give the same u'.
         let p = &self.particles;
         let dom = &self.domain;
         let mut pk = [[0.0f64; 3]; 3];
         let mut fluct = 0.0;
-        for ((r, v), m) in p.position.iter().zip(&p.velocity).zip(&p.mass) {
-            let u = dom.peculiar_velocity(r, v);
+        for ((r, v), m) in self.xr.iter().zip(&self.vel).zip(&p.mass) {
+            let u = dom.peculiar_velocity(&[r[0], r[1], r[2]], v);
             for a in 0..3 {
                 for b in 0..3 {
                     pk[a][b] += m * u[a] * u[b];

@@ -80,6 +80,10 @@ pub struct NeighborList {
     pub(crate) jinc_start: Vec<u32>,
     pub(crate) jinc: Vec<u32>,
     pub(crate) birth: Vec<u64>,
+    /// Image code of each listed pair ([`ImageCode`]), fixed between builds.
+    pub(crate) code: Vec<u8>,
+    /// Offset `delta` (m) of the domain at the last build.
+    pub(crate) build_offset: f64,
     track: bool,
     old_pair: Vec<[u32; 2]>,
     old_birth: Vec<u64>,
@@ -87,6 +91,14 @@ pub struct NeighborList {
     row_buf: Vec<u32>,
     stencil_cells: Vec<[u32; 36]>,
     stencil_len: Vec<u8>,
+    stencil_shift: i64,
+    /// Positions and radii in cell order (sequential candidate loads).
+    sorted_xr: Vec<[f64; 4]>,
+    /// Scratch positions and radii of the public [`rebuild`](Self::rebuild).
+    scratch_xr: Vec<[f64; 4]>,
+    /// Per-chunk row buffers of the parallel build: `(j << 8) | code`.
+    chunk_rows: Vec<Vec<u64>>,
+    chunk_counts: Vec<Vec<u32>>,
     pub(crate) disp: Vec<[f64; 3]>,
     max_disp: f64,
     steps_since: u64,
@@ -135,6 +147,8 @@ impl NeighborList {
             jinc_start: vec![0; n + 1],
             jinc: Vec::new(),
             birth: Vec::new(),
+            code: Vec::new(),
+            build_offset: 0.0,
             track: track_contacts,
             old_pair: Vec::new(),
             old_birth: Vec::new(),
@@ -142,6 +156,11 @@ impl NeighborList {
             row_buf: Vec::new(),
             stencil_cells: vec![[0; 36]; total],
             stencil_len: vec![0; total],
+            stencil_shift: -1,
+            sorted_xr: vec![[0.0; 4]; n],
+            scratch_xr: Vec::new(),
+            chunk_rows: Vec::new(),
+            chunk_counts: Vec::new(),
             disp: vec![[0.0; 3]; n],
             max_disp: 0.0,
             steps_since: 0,
@@ -269,11 +288,31 @@ impl NeighborList {
         radius: &[f64],
         step: u64,
     ) -> Ended {
-        let n = pos.len();
+        let mut xr = std::mem::take(&mut self.scratch_xr);
+        xr.clear();
+        xr.extend(pos.iter().zip(radius).map(|(p, r)| [p[0], p[1], p[2], *r]));
+        let e = self.rebuild_packed(domain, &xr, step, false);
+        self.scratch_xr = xr;
+        e
+    }
+
+    /// [`rebuild`](Self::rebuild) from positions and radii packed as
+    /// `[x, y, z, R]` (inside the box); with `parallel` the rows are built
+    /// in fixed chunks of [`BUILD_CHUNK`] particles on the rayon pool (the
+    /// list is the same for any number of threads).
+    pub fn rebuild_packed(
+        &mut self,
+        domain: &LeesEdwards,
+        xr: &[[f64; 4]],
+        step: u64,
+        parallel: bool,
+    ) -> Ended {
+        use rayon::prelude::*;
+        let n = xr.len();
         // Linked cells by counting sort.
         self.cell_start.iter_mut().for_each(|c| *c = 0);
-        for (i, p) in pos.iter().enumerate() {
-            let c = self.cell_index(p);
+        for (i, p) in xr.iter().enumerate() {
+            let c = self.cell_index(&[p[0], p[1], p[2]]);
             let f = self.flat(c[0], c[1], c[2]);
             self.cell_of[i] = f as u32;
             self.cell_start[f + 1] += 1;
@@ -282,16 +321,18 @@ impl NeighborList {
             self.cell_start[k] += self.cell_start[k - 1];
         }
         {
-            let mut fill: Vec<u32> = Vec::new();
-            std::mem::swap(&mut fill, &mut self.row_buf);
+            let mut fill: Vec<u32> = std::mem::take(&mut self.row_buf);
             fill.clear();
             fill.extend_from_slice(&self.cell_start[..self.cell_start.len() - 1]);
-            for i in 0..n {
+            self.sorted_xr.resize(n, [0.0; 4]);
+            for (i, p) in xr.iter().enumerate() {
                 let f = self.cell_of[i] as usize;
-                self.cell_sorted[fill[f] as usize] = i as u32;
+                let k = fill[f] as usize;
+                self.cell_sorted[k] = i as u32;
+                self.sorted_xr[k] = *p;
                 fill[f] += 1;
             }
-            std::mem::swap(&mut fill, &mut self.row_buf);
+            self.row_buf = fill;
         }
 
         // Keep the old list for the birth carry-over.
@@ -299,49 +340,75 @@ impl NeighborList {
         std::mem::swap(&mut self.birth, &mut self.old_birth);
         std::mem::swap(&mut self.row_start, &mut self.old_row_start);
         self.pair.clear();
+        self.code.clear();
         self.row_start.clear();
         self.row_start.push(0);
 
         let shift =
             ((domain.offset() / self.cell_w[0]).floor() as i64).clamp(0, self.ncell[0] as i64 - 1);
-        for cx in 0..self.ncell[0] {
-            for cy in 0..self.ncell[1] {
-                for cz in 0..self.ncell[2] {
-                    let f = self.flat(cx, cy, cz);
-                    let mut st = [0u32; 36];
-                    let m = self.stencil([cx, cy, cz], shift, &mut st);
-                    self.stencil_cells[f] = st;
-                    self.stencil_len[f] = m as u8;
-                }
-            }
-        }
-        let mut row = std::mem::take(&mut self.row_buf);
-        for i in 0..n {
-            let ci = self.cell_of[i] as usize;
-            let stencil = &self.stencil_cells[ci][..self.stencil_len[ci] as usize];
-            row.clear();
-            let (ri, rad_i) = (pos[i], radius[i]);
-            for &c in stencil {
-                let (a, b) = (
-                    self.cell_start[c as usize] as usize,
-                    self.cell_start[c as usize + 1] as usize,
-                );
-                for &j in &self.cell_sorted[a..b] {
-                    if (j as usize) <= i {
-                        continue;
-                    }
-                    let (d, _) = domain.separation(&ri, &pos[j as usize]);
-                    let reach = rad_i + radius[j as usize] + self.skin;
-                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
-                        row.push(j);
+        if shift != self.stencil_shift {
+            for cx in 0..self.ncell[0] {
+                for cy in 0..self.ncell[1] {
+                    for cz in 0..self.ncell[2] {
+                        let f = self.flat(cx, cy, cz);
+                        let mut st = [0u32; 36];
+                        let m = self.stencil([cx, cy, cz], shift, &mut st);
+                        self.stencil_cells[f] = st;
+                        self.stencil_len[f] = m as u8;
                     }
                 }
             }
-            row.sort_unstable();
-            self.pair.extend(row.iter().map(|&j| [i as u32, j]));
-            self.row_start.push(self.pair.len() as u32);
+            self.stencil_shift = shift;
         }
-        self.row_buf = row;
+        self.build_offset = domain.offset();
+
+        // Rows, in fixed chunks of particles.
+        let n_chunks = n.div_ceil(BUILD_CHUNK);
+        if self.chunk_rows.len() < n_chunks {
+            self.chunk_rows.resize_with(n_chunks, Vec::new);
+            self.chunk_counts.resize_with(n_chunks, Vec::new);
+        }
+        {
+            let ctx = RowCtx {
+                domain,
+                xr,
+                skin: self.skin,
+                cell_of: &self.cell_of,
+                cell_start: &self.cell_start,
+                cell_sorted: &self.cell_sorted,
+                sorted_xr: &self.sorted_xr,
+                stencil_cells: &self.stencil_cells,
+                stencil_len: &self.stencil_len,
+            };
+            let rows = &mut self.chunk_rows[..n_chunks];
+            let counts = &mut self.chunk_counts[..n_chunks];
+            if parallel {
+                rows.par_iter_mut()
+                    .zip(counts.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(c, (r, k))| ctx.rows(c * BUILD_CHUNK, n, r, k));
+            } else {
+                for (c, (r, k)) in rows.iter_mut().zip(counts.iter_mut()).enumerate() {
+                    ctx.rows(c * BUILD_CHUNK, n, r, k);
+                }
+            }
+        }
+        let total: usize = self.chunk_rows[..n_chunks].iter().map(|r| r.len()).sum();
+        self.pair.reserve(total);
+        self.code.reserve(total);
+        for c in 0..n_chunks {
+            let first = c * BUILD_CHUNK;
+            let mut at = 0usize;
+            for (k, &cnt) in self.chunk_counts[c].iter().enumerate() {
+                let i = (first + k) as u32;
+                for &key in &self.chunk_rows[c][at..at + cnt as usize] {
+                    self.pair.push([i, (key >> 8) as u32]);
+                    self.code.push((key & 0xff) as u8);
+                }
+                at += cnt as usize;
+                self.row_start.push(self.pair.len() as u32);
+            }
+        }
 
         // Incidence of each particle as the second member of a pair.
         self.jinc_start.iter_mut().for_each(|c| *c = 0);
@@ -402,6 +469,102 @@ impl NeighborList {
         self.steps_since = 0;
         self.rebuilds += 1;
         ended
+    }
+}
+
+/// Particles per chunk of the (parallel) row build.
+pub const BUILD_CHUNK: usize = 256;
+
+/// Number of image codes: `k` (y image) in -1..=1, `m` (x box shifts) in
+/// -2..=2, `n` (z box shifts) in -1..=1.
+pub const IMAGE_CODES: usize = 45;
+
+/// Image code of a listed pair: the image of j nearest to i at the build is
+/// `r_j' = r_j + S`, `S = (k delta + m Lx, k Ly, n Lz)`, and it moves at
+/// `v_j + k gdot Ly x̂`. Between builds the engine keeps positions
+/// unwrapped (no periodization), so the same image stays the nearest for
+/// every pair that can touch, with `delta` advancing continuously.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ImageCode {
+    /// y image index.
+    pub k: i8,
+    /// Multiples of Lx added in x.
+    pub m: i8,
+    /// Multiples of Lz added in z.
+    pub n: i8,
+}
+
+impl ImageCode {
+    /// Pack into a byte (`< IMAGE_CODES`).
+    pub fn pack(self) -> u8 {
+        ((self.k + 1) * 15 + (self.m + 2) * 3 + (self.n + 1)) as u8
+    }
+
+    /// Unpack a byte made by [`pack`](Self::pack).
+    pub fn unpack(c: u8) -> Self {
+        let c = c as i8;
+        ImageCode {
+            k: c / 15 - 1,
+            m: (c % 15) / 3 - 2,
+            n: c % 3 - 1,
+        }
+    }
+}
+
+struct RowCtx<'a> {
+    domain: &'a LeesEdwards,
+    xr: &'a [[f64; 4]],
+    skin: f64,
+    cell_of: &'a [u32],
+    cell_start: &'a [u32],
+    cell_sorted: &'a [u32],
+    sorted_xr: &'a [[f64; 4]],
+    stencil_cells: &'a [[u32; 36]],
+    stencil_len: &'a [u8],
+}
+
+impl RowCtx<'_> {
+    /// Rows of particles `first..first + BUILD_CHUNK` (capped at `n`):
+    /// sorted keys `(j << 8) | code` into `out`, row lengths into `counts`.
+    fn rows(&self, first: usize, n: usize, out: &mut Vec<u64>, counts: &mut Vec<u32>) {
+        out.clear();
+        counts.clear();
+        let l = self.domain.length();
+        let off = self.domain.offset();
+        for i in first..(first + BUILD_CHUNK).min(n) {
+            let ci = self.cell_of[i] as usize;
+            let stencil = &self.stencil_cells[ci][..self.stencil_len[ci] as usize];
+            let start = out.len();
+            let a = self.xr[i];
+            let ri = [a[0], a[1], a[2]];
+            for &c in stencil {
+                let (s, e) = (
+                    self.cell_start[c as usize] as usize,
+                    self.cell_start[c as usize + 1] as usize,
+                );
+                for (&j, b) in self.cell_sorted[s..e].iter().zip(&self.sorted_xr[s..e]) {
+                    if (j as usize) <= i {
+                        continue;
+                    }
+                    let rj = [b[0], b[1], b[2]];
+                    let (d, k) = self.domain.separation(&ri, &rj);
+                    let reach = a[3] + b[3] + self.skin;
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                        let m = ((ri[0] - rj[0] - k * off - d[0]) / l[0]).round();
+                        let nz = ((ri[2] - rj[2] - d[2]) / l[2]).round();
+                        let code = ImageCode {
+                            k: k as i8,
+                            m: m as i8,
+                            n: nz as i8,
+                        }
+                        .pack();
+                        out.push(((j as u64) << 8) | code as u64);
+                    }
+                }
+            }
+            out[start..].sort_unstable();
+            counts.push((out.len() - start) as u32);
+        }
     }
 }
 

@@ -1,0 +1,205 @@
+//! `granflow-perf`: throughput runs of the sheared box and export of the
+//! initial state as a LAMMPS data file (used by `peers/lammps_compare.py`).
+//!
+//! ```text
+//! granflow-perf [--law linear|hertz-quarter|hertz-half] [--phi 0.6] [--s 0.01]
+//!               [--side 10] [--steps 20000 | --strain X] [--threads 1]
+//!               [--fraction 50] [--skin 0.2] [--track] [--seed 1]
+//!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
+//! ```
+//! Prints one JSON object per repetition: particles, steps, wall seconds,
+//! particle-steps/s, rebuilds, listed pairs, and tau*_xy, tau*_yy and the
+//! coordination averaged over the samples after `--avg-from-strain`.
+
+use std::io::Write;
+
+use granflow_core::engine::{Simulation, TimeStep};
+use granflow_core::Result;
+
+struct Args {
+    law: String,
+    phi: f64,
+    s: f64,
+    side: f64,
+    steps: Option<u64>,
+    strain: Option<f64>,
+    threads: usize,
+    fraction: f64,
+    skin: f64,
+    track: bool,
+    seed: u64,
+    avg_from: f64,
+    export: Option<String>,
+    repeat: usize,
+    sample_interval: u64,
+}
+
+fn parse() -> std::result::Result<Args, String> {
+    let mut a = Args {
+        law: "linear".into(),
+        phi: 0.6,
+        s: 0.01,
+        side: 10.0,
+        steps: None,
+        strain: None,
+        threads: 1,
+        fraction: 50.0,
+        skin: 0.2,
+        track: false,
+        seed: 1,
+        avg_from: 0.0,
+        export: None,
+        repeat: 1,
+        sample_interval: 100,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        if k == "--track" {
+            a.track = true;
+            continue;
+        }
+        let v = it.next().ok_or(format!("{k} needs a value"))?;
+        let num = |v: &str| v.parse::<f64>().map_err(|e| format!("{k}: {e}"));
+        match k.as_str() {
+            "--law" => a.law = v,
+            "--phi" => a.phi = num(&v)?,
+            "--s" => a.s = num(&v)?,
+            "--side" => a.side = num(&v)?,
+            "--steps" => a.steps = Some(num(&v)? as u64),
+            "--strain" => a.strain = Some(num(&v)?),
+            "--threads" => a.threads = num(&v)? as usize,
+            "--fraction" => a.fraction = num(&v)?,
+            "--skin" => a.skin = num(&v)?,
+            "--seed" => a.seed = num(&v)? as u64,
+            "--avg-from-strain" => a.avg_from = num(&v)?,
+            "--export-lammps" => a.export = Some(v),
+            "--repeat" => a.repeat = num(&v)? as usize,
+            "--sample-interval" => a.sample_interval = num(&v)? as u64,
+            _ => return Err(format!("unknown option {k}")),
+        }
+    }
+    Ok(a)
+}
+
+/// Write the current state as a LAMMPS `atom_style sphere` data file
+/// (triclinic box with zero tilt, SI units, one atom type).
+fn export_lammps(sim: &Simulation, path: &str) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let l = sim.domain().length();
+    let rho = sim.spec().density;
+    writeln!(f, "granflow initial state (atom_style sphere, SI units)\n")?;
+    writeln!(f, "{} atoms\n1 atom types\n", sim.n_particles())?;
+    writeln!(f, "0 {:.17e} xlo xhi", l[0])?;
+    writeln!(f, "0 {:.17e} ylo yhi", l[1])?;
+    writeln!(f, "0 {:.17e} zlo zhi", l[2])?;
+    writeln!(f, "0 0 0 xy xz yz\n\nAtoms # sphere\n")?;
+    for (i, (r, rad)) in sim.positions().iter().zip(sim.radii()).enumerate() {
+        writeln!(
+            f,
+            "{} 1 {:.17e} {:.17e} {:.17e} {:.17e} {:.17e}",
+            i + 1,
+            2.0 * rad,
+            rho,
+            r[0],
+            r[1],
+            r[2]
+        )?;
+    }
+    writeln!(f, "\nVelocities\n")?;
+    for (i, v) in sim.velocities().iter().enumerate() {
+        writeln!(
+            f,
+            "{} {:.17e} {:.17e} {:.17e} 0 0 0",
+            i + 1,
+            v[0],
+            v[1],
+            v[2]
+        )?;
+    }
+    Ok(())
+}
+
+fn one(a: &Args) -> Result<String> {
+    let law = granflow_benches::law(&a.law).ok_or(granflow_core::Error::InvalidParameter {
+        name: "law",
+        value: a.law.clone(),
+        allowed: "linear, hertz-quarter or hertz-half",
+    })?;
+    let mut spec = granflow_benches::scene(law, a.phi, a.s, a.side);
+    spec.dt = TimeStep::LinearContactFraction {
+        fraction: a.fraction,
+        restitution: None,
+    };
+    spec.skin = a.skin;
+    spec.seed = a.seed;
+    spec.track_contact_durations = a.track;
+    spec.sample_interval = a.sample_interval;
+    let mut sim = Simulation::new(spec)?;
+    if let Some(p) = &a.export {
+        export_lammps(&sim, p).map_err(|e| granflow_core::Error::InvalidParameter {
+            name: "export-lammps",
+            value: format!("{p}: {e}"),
+            allowed: "a writable path",
+        })?;
+    }
+    let run = *sim.parameters();
+    let steps = match (a.steps, a.strain) {
+        (Some(n), _) => n,
+        (None, Some(g)) => (g / (run.shear_rate_per_s * run.dt)).ceil() as u64,
+        (None, None) => 20_000,
+    };
+    sim.step(steps)?;
+    let s = sim.summary();
+    let scale =
+        1.0 / (sim.spec().density * run.mean_diameter.powi(2) * run.shear_rate_per_s.powi(2));
+    let tail: Vec<_> = sim
+        .samples()
+        .iter()
+        .filter(|x| x.strain > a.avg_from)
+        .collect();
+    let mean = |f: &dyn Fn(&granflow_core::measure::Sample) -> f64| {
+        tail.iter().map(|x| f(x)).sum::<f64>() / tail.len().max(1) as f64
+    };
+    let txy = mean(&|x| (x.kinetic.xy + x.contact.xy) * scale);
+    let tyy = mean(&|x| (x.kinetic.yy + x.contact.yy) * scale);
+    let z = mean(&|x| x.coordination);
+    let out = serde_json::json!({
+        "engine": "granflow",
+        "law": a.law, "phi": a.phi, "s": a.s, "side": a.side,
+        "threads": rayon::current_num_threads(),
+        "n_particles": s.n_particles, "steps": s.steps, "dt": run.dt,
+        "strain": s.strain, "wall_seconds": s.wall_seconds,
+        "particle_steps_per_second": s.particle_steps_per_second,
+        "neighbor_rebuilds": s.neighbor_rebuilds,
+        "listed_pairs": sim.neighbor_pairs(),
+        "avg_samples": tail.len(),
+        "tau_xy": txy, "tau_yy": tyy, "coordination": z,
+        "shear_rate_per_s": run.shear_rate_per_s,
+    });
+    Ok(out.to_string())
+}
+
+fn main() {
+    let a = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("granflow-perf: {e}");
+            std::process::exit(2);
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()
+        .expect("thread pool");
+    pool.install(|| {
+        for _ in 0..a.repeat {
+            match one(&a) {
+                Ok(s) => println!("{s}"),
+                Err(e) => {
+                    eprintln!("granflow-perf: {e}");
+                    std::process::exit(1);
+                }
+            }
+        }
+    });
+}
