@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# The main job: set up, then reproduce the paper's binary-collision study
-# (Table 1, Figs. 1-2, Eq. 6, speed against error) into runs/collisions/.
+# The main job: set up, then run the shipped demonstration case, a real
+# sheared-box simulation (the paper's linear law at phi = 0.6, S = 0.1,
+# 1135 grains, strain 500; about a minute), into runs/demo/.
+# Pass another case file as the first argument to run that instead.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup.sh
-. .venv/bin/activate
-out=${1:-runs/collisions}
-mkdir -p "$out"
-./target/release/granflow calibrate --law hertz --k 1e6 --beta 0.5 --diameter 0.01 --density 1000 --restitution 0.6 --v0 0.6
-python -m granflow.reproduce collisions --out "$out"
-echo "main: wrote $out/ji-shen-2006-collisions.md, $out/collision-speed-vs-error.md and $out/figures/"
+case_file=${1:-configs/ji-shen-2006/demo.toml}
+out=${2:-runs/demo}
+./target/release/granflow run "$case_file" --out "$out"
+echo "main: results in $out/summary.json and $out/run.h5 (layout: docs/output-format.md)"
