@@ -95,6 +95,16 @@ pub const KNOWN_KEYS: &[&str] = &[
     "output.contact_durations",
 ];
 
+/// A parser message on one line (the TOML parser splits some over several).
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Position (1-based line, column) of byte offset `at` in `text`.
 fn position(text: &str, at: usize) -> (usize, usize) {
     let before = &text[..at.min(text.len())];
@@ -121,7 +131,7 @@ pub fn load_case(text: &str, source: &str, overrides: &[String]) -> Result<Case,
         err(
             pos,
             None,
-            format!("TOML syntax error: {}", e.message().trim()),
+            format!("TOML syntax error: {}", one_line(e.message())),
         )
     })?;
     for o in overrides {
@@ -136,7 +146,7 @@ pub fn load_case(text: &str, source: &str, overrides: &[String]) -> Result<Case,
     let file: CaseFile = toml::from_str(&effective).map_err(|e| {
         let pos = e.span().map(|s| position(&effective, s.start));
         let key = e.span().and_then(|s| key_at(&effective, s.start));
-        err(pos, key, e.message().trim().to_string())
+        err(pos, key, one_line(e.message()))
     })?;
     if let Err((key, message)) = validate(&file) {
         let pos = key_position(&effective, &key);
