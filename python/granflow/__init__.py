@@ -21,6 +21,23 @@ message names the parameter; targets that no parameter value reaches raise
 :class:`UnreachableError` (a ``ValueError``); a solver that fails on valid input
 raises :class:`NoConvergenceError` (a ``RuntimeError``). All derive from
 :class:`GranflowError`.
+
+The sheared box (paper section "Granular flow dynamics") from a case file, a
+TOML string or a dict with the same tables::
+
+    sim = granflow.Simulation.from_file("case.toml", set={"flow.solid_fraction": 0.5})
+    sim.run(strain=1.0)          # GIL released; Ctrl-C stops cleanly
+    sim.positions, sim.contacts  # numpy arrays
+    sim.summary()["tau_xy"]      # the fields of summary.json
+    sim.series()["tau_xy"]       # the time series, as in run.h5
+
+A bad case raises :class:`ParameterError` with the message of the CLI
+(``file:line:col: `key`: ...``); :func:`read_run` reads the output of
+``granflow run``.
+
+Sweeps (docs/sweeps.md): :func:`sweep` runs ``granflow sweep`` on a sweep
+file and :func:`read_sweep` reads its results table (a pandas DataFrame when
+pandas is installed, else a list of dicts).
 """
 
 from ._native import (
@@ -30,6 +47,7 @@ from ._native import (
     NoConvergenceError,
     NotSupportedError,
     ParameterError,
+    Simulation,
     UnreachableError,
     __version__,
     bridges_ice,
@@ -43,6 +61,8 @@ from ._native import (
     rayleigh_time,
     sphere_mass,
 )
+from .output import Run, read_run
+from .sweep import read_sweep, sweep
 
 __all__ = [
     "Calibration",
@@ -51,6 +71,8 @@ __all__ = [
     "NoConvergenceError",
     "NotSupportedError",
     "ParameterError",
+    "Run",
+    "Simulation",
     "UnreachableError",
     "__version__",
     "bridges_ice",
@@ -62,5 +84,8 @@ __all__ = [
     "ramirez_series",
     "ramirez_v_star",
     "rayleigh_time",
+    "read_run",
+    "read_sweep",
     "sphere_mass",
+    "sweep",
 ]

@@ -4,7 +4,8 @@ Everything here is re-exported by :mod:`granflow`; import it from there.
 SI units throughout. The physics runs with the GIL released.
 """
 
-from typing import Literal, Optional, TypedDict
+import os
+from typing import Any, Dict, List, Literal, Mapping, Optional, Sequence, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -330,3 +331,187 @@ def ramirez_series(v: float, v_star: float) -> float:
 def bridges_ice(v_cm_per_s: float) -> float:
     """Bridges et al. (1984) fit for ice, ``e = 0.32 v^-0.234`` with ``v`` in
     cm/s (paper Eq. 9), capped at 1."""
+
+# --- the sheared box -----------------------------------------------------------
+
+CaseDict = Mapping[str, Any]
+"""A case as a dict: the tables of the TOML file (``name``, ``particles``,
+``contact``, ``box``, ``flow``, ``run``, ``output``)."""
+
+Overrides = Union[None, Mapping[str, Any], Sequence[str], str]
+"""``set=``: a dict of dotted key to Python value, or ``"KEY=VALUE"`` strings
+(VALUE in TOML syntax, as the CLI's ``--set``)."""
+
+class ContactArrays(TypedDict):
+    """:attr:`Simulation.contacts`: the touching pairs, M of them."""
+
+    i: npt.NDArray[np.int64]
+    """First particle of each pair, (M,)."""
+    j: npt.NDArray[np.int64]
+    """Second particle (i < j), (M,)."""
+    overlap: npt.NDArray[np.float64]
+    """Overlap ``R_i + R_j - |r_ij|`` (m), (M,)."""
+    branch: npt.NDArray[np.float64]
+    """Branch vector ``r_i - r_j'`` to the minimum image (m), (M, 3)."""
+    force: npt.NDArray[np.float64]
+    """Force on i from j (N), (M, 3)."""
+
+class RunParametersDict(TypedDict):
+    """:attr:`Simulation.parameters`: quantities derived from the case."""
+
+    mean_diameter: float
+    shear_rate_per_s: float
+    dt: float
+    dt_stability_limit: float
+    contact_time_linear: float
+    n_particles: int
+    box_length: List[float]
+    volume: float
+    mean_pair_effective_mass: float
+
+class EnergyDict(TypedDict):
+    kinetic: float
+    """``sum m v^2 / 2`` (J), laboratory frame."""
+    elastic: float
+    """``sum_contacts K x^(alpha+1) / (alpha + 1)`` (J)."""
+
+class Estimate(TypedDict):
+    """A steady-state mean with its block-averaging standard error (None for NaN)."""
+
+    mean: Optional[float]
+    std_err: Optional[float]
+
+class Simulation:
+    """A sheared-box DEM simulation (Lees-Edwards simple shear, paper section
+    "Granular flow dynamics") built from a case.
+
+    ``Simulation(source)`` accepts a dict (the case's tables), an
+    ``os.PathLike`` (a case file), or a str: TOML text when it contains a
+    newline (every valid case does), a path otherwise. ``set`` overrides
+    values by dotted key (see :meth:`from_file`).
+
+    ``step`` and ``run`` release the GIL and stop at a step boundary on
+    Ctrl-C (KeyboardInterrupt), leaving a consistent state. While one thread
+    runs it, other threads using the same object get a RuntimeError
+    ("Already borrowed"); use one object per thread.
+
+    Raises (construction):
+        ParameterError: (a ValueError) a bad case, with the message of the
+            CLI, e.g. ``case.toml:14:18: `flow.solid_fraction`: invalid value
+            0.8: expected a solid fraction in (0, 0.74)``; unknown keys are
+            errors.
+        FileNotFoundError: (or another OSError) the case file cannot be read.
+        NoConvergenceError: (a RuntimeError) the packing generator failed.
+    """
+
+    def __init__(self, source: Union[str, os.PathLike[str], CaseDict], *, set: Overrides = None) -> None: ...
+    @staticmethod
+    def from_file(path: Union[str, os.PathLike[str]], *, set: Overrides = None) -> Simulation:
+        """Build from the case file at ``path``.
+
+        ``set``: a dict ``{"flow.solid_fraction": 0.5}`` (Python values; a
+        str is a TOML string) or a list of ``"flow.solid_fraction=0.5"``
+        strings (TOML syntax; a bare word is a string)."""
+    @staticmethod
+    def from_toml(text: str, *, set: Overrides = None) -> Simulation:
+        """Build from the TOML text of a case (named ``<string>`` in messages)."""
+    @staticmethod
+    def from_dict(case: CaseDict, *, set: Overrides = None) -> Simulation:
+        """Build from a dict with the structure of the TOML file (named
+        ``<dict>`` in messages). Values: bool, int, float, str, dict, list,
+        tuple, or numpy arrays and scalars; None is an error (leave the key out)."""
+    def step(self, n: int) -> None:
+        """Advance ``n`` >= 0 steps (GIL released)."""
+    def run(self, strain: Optional[float] = None) -> None:
+        """Run until the strain ``gdot t`` reaches ``strain`` (default: the
+        case's ``run.strain``); does nothing when already there. GIL released.
+
+        Raises:
+            ParameterError: ``strain`` < 0, or a case without shear.
+            NoConvergenceError: the integration blew up (the message names
+                the step, strain, particles and overlap).
+            KeyboardInterrupt: Ctrl-C; the state stays consistent."""
+    @property
+    def positions(self) -> npt.NDArray[np.float64]:
+        """Positions (m), (N, 3), a copy; inside the primary box [0, L)."""
+    @property
+    def velocities(self) -> npt.NDArray[np.float64]:
+        """Velocities (m/s, laboratory frame), (N, 3), a copy."""
+    @property
+    def radii(self) -> npt.NDArray[np.float64]:
+        """Radii (m), (N,)."""
+    @property
+    def masses(self) -> npt.NDArray[np.float64]:
+        """Masses (kg), (N,)."""
+    @property
+    def contacts(self) -> ContactArrays:
+        """The touching pairs with overlaps, branch vectors and forces."""
+    @property
+    def time(self) -> float:
+        """Time ``steps * dt`` (s)."""
+    @property
+    def strain(self) -> float:
+        """Shear strain ``gdot t``."""
+    @property
+    def steps(self) -> int:
+        """Steps taken."""
+    @property
+    def n_particles(self) -> int:
+        """Number of particles N."""
+    @property
+    def dt(self) -> float:
+        """Time step (s)."""
+    @property
+    def shear_rate_per_s(self) -> float:
+        """Shear rate gdot (1/s), ``S sqrt(K_ref / (rho D^3))``."""
+    @property
+    def offset(self) -> float:
+        """Lees-Edwards image offset (m) in [0, Lx)."""
+    @property
+    def parameters(self) -> RunParametersDict:
+        """Quantities derived from the case (dt, gdot, N, box, ...)."""
+    @property
+    def name(self) -> str:
+        """The case's ``name``."""
+    @property
+    def source(self) -> str:
+        """The case file's path, ``<string>`` or ``<dict>``."""
+    @property
+    def case_toml(self) -> str:
+        """The effective TOML text of the case, with every override applied."""
+    def momentum(self) -> tuple[float, float, float]:
+        """Total momentum (kg m/s), laboratory frame."""
+    def energy(self) -> EnergyDict:
+        """Kinetic and elastic energy (J)."""
+    def summary(self) -> Dict[str, Any]:
+        """The steady-state summary so far: exactly the fields of
+        ``summary.json`` (DESIGN.md 2.4): ``tau_xx`` ... ``tau_xy`` with
+        ``_kinetic``/``_contact`` parts, ``coordination``,
+        ``contact_duration_s``, ``contact_duration_over_tc``,
+        ``inertial_number``, ``bulk_friction``, ``mean_overlap_over_d``,
+        ``max_overlap_over_d`` (each an :class:`Estimate`), the inputs
+        (``solid_fraction``, ``shear_rate``, ``law``, ``dt``,
+        ``n_particles``, ``seed``, ...) and the cost (``steps``,
+        ``wall_seconds``, ``particle_steps_per_second``, ``threads``)."""
+    def series(self) -> Dict[str, npt.NDArray[Any]]:
+        """The measured time series, one entry per sample, with the names of
+        the ``series`` group of ``run.h5``: step, time, strain, tau_xx,
+        tau_yy, tau_zz, tau_xy, their ``_kinetic`` and ``_contact`` parts,
+        coordination, contacts, mean_overlap_over_d, max_overlap_over_d,
+        fluctuation_energy. ``step`` is int64, the rest float64; stresses
+        are dimensionless, ``tau* = tau / (rho D^2 gdot^2)``. The contact
+        stress, ``contacts``, ``coordination`` and the overlaps are averages
+        over the steps since the previous sample; the kinetic stress and
+        ``fluctuation_energy`` are instantaneous."""
+    def __repr__(self) -> str: ...
+
+def sweep(
+    path: Union[str, os.PathLike[str]],
+    out: Optional[Union[str, os.PathLike[str]]] = None,
+    jobs: Optional[int] = None,
+    quiet: bool = True,
+) -> str:
+    """Run the sweep file ``path`` (``granflow sweep``, GIL released) into
+    ``out`` (default ``sweeps/<sweep name>``), ``jobs`` cases at a time;
+    returns the path of ``results.json``. Use :func:`granflow.sweep`, which
+    returns the table."""

@@ -16,7 +16,7 @@ use crate::output::{Hdf5Writer, Paths, RunInfo, SummaryJson, GRANFLOW_VERSION};
 use crate::progress::{format_duration, ProgressBar};
 use clap::Args;
 use granflow_config::{core_invalid, key_position, load_case_file, Case, CaseError};
-use granflow_core::engine::{Simulation, SimulationSpec};
+use granflow_core::engine::{RunParameters, Simulation, SimulationSpec};
 use granflow_core::measure::Estimate;
 use granflow_core::Error as CoreError;
 use std::ops::ControlFlow;
@@ -73,8 +73,9 @@ fn from_core(case: &Case, e: CoreError) -> CliError {
     }
 }
 
-/// A file-name-safe version of the case name for the default output directory.
-fn dir_name(name: &str) -> String {
+/// A file-name-safe version of a name (the default output directories
+/// `runs/<case name>` and `sweeps/<sweep name>`).
+pub fn dir_name(name: &str) -> String {
     let s: String = name
         .trim()
         .chars()
@@ -94,7 +95,7 @@ fn dir_name(name: &str) -> String {
 }
 
 /// Create `dir` if needed and check that files can be created in it.
-fn prepare_dir(dir: &Path) -> Result<(), CliError> {
+pub fn prepare_dir(dir: &Path) -> Result<(), CliError> {
     let shown = dir.display();
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::Usage(format!("cannot create the output directory {shown}: {e}")))?;
@@ -114,29 +115,85 @@ fn prepare_dir(dir: &Path) -> Result<(), CliError> {
     })
 }
 
+/// A case loaded and checked down to the engine spec: what a run needs.
+#[derive(Debug, Clone)]
+pub struct PreparedCase {
+    /// The validated case (its effective TOML in `case.text`).
+    pub case: Case,
+    /// The engine input.
+    pub spec: SimulationSpec,
+    /// Derived run parameters (particle count, dt, shear rate).
+    pub parameters: RunParameters,
+}
+
+impl PreparedCase {
+    /// Load `path` with `overrides` (`KEY=VALUE`) and check it down to the
+    /// engine spec (schema, ranges, time-step stability, box).
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self, CaseError> {
+        let case = load_case_file(path, overrides)?;
+        let (spec, parameters) = case.to_spec()?;
+        Ok(PreparedCase {
+            case,
+            spec,
+            parameters,
+        })
+    }
+
+    /// Time steps to the target strain (as `run_to_strain` counts them).
+    pub fn steps(&self) -> u64 {
+        let per_step = self.parameters.shear_rate_per_s * self.parameters.dt;
+        if per_step > 0.0 {
+            (self.spec.strain / per_step).ceil() as u64
+        } else {
+            0
+        }
+    }
+
+    /// Estimated cost: particles times time steps.
+    pub fn particle_steps(&self) -> f64 {
+        self.parameters.n_particles as f64 * self.steps() as f64
+    }
+}
+
+/// How [`run_case`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Report {
+    /// Draw the progress bar (on a terminal only).
+    pub progress: bool,
+    /// Print the summary lines on stdout at the end.
+    pub summary: bool,
+}
+
+/// The thread count of `--threads` (default: all cores).
+pub fn thread_count(requested: Option<usize>, option: &str) -> Result<usize, CliError> {
+    match requested {
+        Some(0) => Err(CliError::Usage(format!(
+            "invalid value 0 for {option}: expected at least 1"
+        ))),
+        Some(n) => Ok(n),
+        None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+    }
+}
+
 /// Run `granflow run`.
 pub fn run(args: &RunArgs) -> Result<(), CliError> {
-    let case = load_case_file(&args.case, &args.set).map_err(|e| CliError::Usage(e.to_string()))?;
-    let (spec, _) = case.to_spec().map_err(|e| CliError::Usage(e.to_string()))?;
-    let threads = match args.threads {
-        Some(0) => {
-            return Err(CliError::Usage(
-                "invalid value 0 for --threads: expected at least 1".into(),
-            ))
-        }
-        Some(n) => n,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    };
+    let prepared =
+        PreparedCase::load(&args.case, &args.set).map_err(|e| CliError::Usage(e.to_string()))?;
+    let threads = thread_count(args.threads, "--threads")?;
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| Path::new("runs").join(dir_name(&case.file.name)));
+        .unwrap_or_else(|| Path::new("runs").join(dir_name(&prepared.case.file.name)));
     prepare_dir(&out)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| CliError::Failed(format!("cannot start {threads} threads: {e}")))?;
-    pool.install(|| execute(&case, spec, &out, args.quiet))
+    let report = Report {
+        progress: !args.quiet,
+        summary: true,
+    };
+    pool.install(|| run_case(&prepared.case, prepared.spec, &out, report))
 }
 
 /// Strains of the snapshots: `n` evenly spaced in [0, target], both ends
@@ -149,8 +206,16 @@ fn snapshot_strains(n: u32, target: f64) -> Vec<f64> {
     }
 }
 
-/// Build, run and write one case (inside the thread pool).
-fn execute(case: &Case, spec: SimulationSpec, out: &Path, quiet: bool) -> Result<(), CliError> {
+/// Build, run and write one case into the existing directory `out`, on the
+/// current rayon pool (install one to choose the thread count): writes
+/// `summary.json` and `run.h5` through `.partial` files. A numerical failure
+/// still writes both (status `failed`) and returns [`CliError::Failed`].
+pub fn run_case(
+    case: &Case,
+    spec: SimulationSpec,
+    out: &Path,
+    report: Report,
+) -> Result<(), CliError> {
     let target = spec.strain;
     let mut sim = Simulation::new(spec).map_err(|e| from_core(case, e))?;
     let run = *sim.parameters();
@@ -173,7 +238,7 @@ fn execute(case: &Case, spec: SimulationSpec, out: &Path, quiet: bool) -> Result
         case.file.output.snapshots.unwrap_or(DEFAULT_SNAPSHOTS),
         target,
     );
-    let mut bar = ProgressBar::new(!quiet, target, sim.n_particles());
+    let mut bar = ProgressBar::new(report.progress, target, sim.n_particles());
     bar.update(sim.steps(), sim.strain());
     let mut last_flush = Instant::now();
     let mut failure = None;
@@ -231,7 +296,9 @@ fn execute(case: &Case, spec: SimulationSpec, out: &Path, quiet: bool) -> Result
             paths.hdf5.display()
         )));
     }
-    print_summary(case, &summary, &paths);
+    if report.summary {
+        print_summary(case, &summary, &paths);
+    }
     Ok(())
 }
 

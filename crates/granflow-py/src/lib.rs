@@ -1,7 +1,8 @@
 //! # granflow-py
 //!
 //! The compiled module `granflow._native`: thin pyo3 wrappers of
-//! `granflow-core`. The functions only convert arguments and results; the
+//! `granflow-core` (collisions, calibration, and the sheared-box
+//! [`simulation::Simulation`] built from `granflow-config` cases). The functions only convert arguments and results; the
 //! physics runs with the GIL released (`py.detach`). Core errors become the
 //! exceptions of [`errors`] (`ValueError` subclasses for bad parameters).
 //!
@@ -13,6 +14,8 @@ pub mod collision;
 pub mod errors;
 pub mod helpers;
 pub mod options;
+pub mod simulation;
+pub mod sweep;
 
 use pyo3::prelude::*;
 
@@ -23,6 +26,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     m.add_class::<collision::CollisionResult>()?;
     m.add_class::<calibrate::Calibration>()?;
+    m.add_class::<simulation::Simulation>()?;
     m.add_function(wrap_pyfunction!(collision::collide, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate::calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate::contact_time, m)?)?;
@@ -33,5 +37,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(helpers::ramirez_v_star, m)?)?;
     m.add_function(wrap_pyfunction!(helpers::ramirez_series, m)?)?;
     m.add_function(wrap_pyfunction!(helpers::bridges_ice, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
     Ok(())
 }

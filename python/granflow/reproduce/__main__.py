@@ -1,4 +1,4 @@
-"""Command line: ``python -m granflow.reproduce {collisions} [--out DIR]``."""
+"""Command line: ``python -m granflow.reproduce {collisions,validation,shear} [--out DIR]``."""
 
 import argparse
 import sys
@@ -9,11 +9,24 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="what", required=True)
     col = sub.add_parser("collisions", help="Table 1, Figs. 1-2, Eq. 6, speed against error")
     col.add_argument("--out", default="docs", help="output folder (default: docs)")
+    val = sub.add_parser("validation", help="sheared box: kinetic theory, velocity profile, paper's findings")
+    val.add_argument("--out", default="docs", help="output folder (default: docs)")
+    shr = sub.add_parser("shear", help="Figs. 3-7 and the nonlinear/linear table from a sweep's results.json")
+    shr.add_argument("--results", required=True, help="results.json of granflow sweep (docs/sweeps.md)")
+    shr.add_argument("--out", default="docs", help="output folder (default: docs)")
     args = parser.parse_args(argv)
     if args.what == "collisions":
         from . import collisions
 
         collisions.write_all(args.out)
+    elif args.what == "validation":
+        from . import validation
+
+        validation.write_all(args.out)
+    elif args.what == "shear":
+        from . import shear
+
+        shear.write_all(args.results, args.out)
     return 0
 
 
