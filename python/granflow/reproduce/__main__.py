@@ -1,4 +1,4 @@
-"""Command line: ``python -m granflow.reproduce {collisions,validation,shear} [--out DIR]``."""
+"""Command line: ``python -m granflow.reproduce {collisions,validation,shear,dt} [--out DIR]``."""
 
 import argparse
 import sys
@@ -14,6 +14,8 @@ def main(argv=None) -> int:
     shr = sub.add_parser("shear", help="Figs. 3-7 and the nonlinear/linear table from a sweep's results.json")
     shr.add_argument("--results", required=True, help="results.json of granflow sweep (docs/sweeps.md)")
     shr.add_argument("--out", default="docs", help="output folder (default: docs)")
+    dts = sub.add_parser("dt", help="bulk speed against error of the time step")
+    dts.add_argument("--out", default="docs", help="output folder (default: docs)")
     args = parser.parse_args(argv)
     if args.what == "collisions":
         from . import collisions
@@ -27,6 +29,10 @@ def main(argv=None) -> int:
         from . import shear
 
         shear.write_all(args.results, args.out)
+    elif args.what == "dt":
+        from . import dt_study
+
+        dt_study.write_all(args.out)
     return 0
 
 
