@@ -65,6 +65,8 @@ pub struct SummaryJson<'a> {
     pub status: &'static str,
     /// The error that stopped a failed run (null when completed).
     pub error: Option<&'a str>,
+    /// True when `run.target_relative_error` ended the run before `run.strain`.
+    pub stopped_at_target_error: bool,
     /// granflow version.
     pub granflow_version: &'static str,
     /// Path of the case file.

@@ -27,6 +27,20 @@ use std::time::{Duration, Instant};
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(2);
 /// Default number of particle snapshots (`output.snapshots`).
 pub const DEFAULT_SNAPSHOTS: u32 = 5;
+/// Strain between checks of `run.target_relative_error`.
+pub const STOP_CHECK_STRAIN: f64 = 1.0;
+/// Steady samples required before `run.target_relative_error` may stop a run
+/// (block averaging needs enough blocks to be trusted).
+pub const STOP_MIN_STEADY_SAMPLES: usize = 256;
+
+/// Whether the steady-state error bars of `s` have reached `target`
+/// (relative standard error of both tau_xy and tau_yy).
+pub fn reached_target_error(s: &granflow_core::engine::Summary, target: f64) -> bool {
+    let rel = |e: &Estimate| (e.std_err / e.mean).abs();
+    s.steady_samples >= STOP_MIN_STEADY_SAMPLES
+        && rel(&s.tau_xy) <= target
+        && rel(&s.tau_yy) <= target
+}
 
 /// `granflow run`.
 #[derive(Args, Debug)]
@@ -242,6 +256,9 @@ pub fn run_case(
     bar.update(sim.steps(), sim.strain());
     let mut last_flush = Instant::now();
     let mut failure = None;
+    let target_error = case.file.run.target_relative_error;
+    let mut next_check = STOP_CHECK_STRAIN;
+    let mut stopped_early = false;
     // Segments end at the snapshot strains (and at the target); inside a
     // segment the progress callback stops `run_to_strain` every
     // FLUSH_INTERVAL so that the series reach the file.
@@ -265,6 +282,16 @@ pub fn run_case(
                 failure = Some(e);
                 break 'run;
             }
+            if let Some(t) = target_error {
+                if sim.strain() >= next_check {
+                    next_check = sim.strain() + STOP_CHECK_STRAIN;
+                    if reached_target_error(&sim.summary(), t) {
+                        stopped_early = true;
+                        h5.snapshot(&sim)?;
+                        break 'run;
+                    }
+                }
+            }
         }
         if k < snapshots.len() {
             h5.snapshot(&sim)?;
@@ -282,6 +309,7 @@ pub fn run_case(
             "completed"
         },
         error: message.as_deref(),
+        stopped_at_target_error: stopped_early,
         granflow_version: GRANFLOW_VERSION,
         source: &case.source,
         summary: &summary,

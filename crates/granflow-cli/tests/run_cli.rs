@@ -539,3 +539,50 @@ fn a_numerical_blow_up_keeps_the_measurements_and_exits_1() {
     assert_eq!(f.dataset("series/tau_xy").unwrap().shape(), [n]);
     assert!(f.attr("summary_json").is_ok());
 }
+
+#[test]
+fn target_relative_error_stops_the_run_early_and_says_so() {
+    let case = fixtures("good").join("linear-small.toml");
+    let out = scratch("target-error");
+    let s = run_ok(
+        &case,
+        &out,
+        &[
+            "--set",
+            "run.strain=30",
+            "--set",
+            "run.target_relative_error=0.2",
+            "--set",
+            "flow.solid_fraction=0.5",
+        ],
+    );
+    assert_eq!(s["stopped_at_target_error"], true, "{s}");
+    let strain = s["strain"].as_f64().unwrap();
+    assert!(strain < 30.0, "stopped at strain {strain}");
+    for k in ["tau_xy", "tau_yy"] {
+        let rel = s[k]["std_err"].as_f64().unwrap() / s[k]["mean"].as_f64().unwrap();
+        assert!(rel.abs() <= 0.2, "{k}: {rel}");
+    }
+    assert!(s["steady_samples"].as_u64().unwrap() >= 256);
+    // Without the target the same case runs to the end.
+    let full = run_ok(
+        &case,
+        &scratch("target-error-full"),
+        &["--set", "run.strain=3"],
+    );
+    assert_eq!(full["stopped_at_target_error"], false);
+    let out = granflow(&[
+        "run",
+        case.to_str().unwrap(),
+        "--set",
+        "run.target_relative_error=0",
+        "--out",
+        scratch("te-bad").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("`run.target_relative_error`"),
+        "{}",
+        stderr(&out)
+    );
+}

@@ -91,6 +91,7 @@ pub const KNOWN_KEYS: &[&str] = &[
     "run.dt.of",
     "run.seed",
     "run.sample_strain",
+    "run.target_relative_error",
     "output.snapshots",
     "output.contact_durations",
 ];
@@ -478,6 +479,15 @@ fn validate(f: &CaseFile) -> Result<(), Invalid> {
                 "run.sample_strain",
                 s,
                 "a strain interval in (0, run.strain]",
+            ));
+        }
+    }
+    if let Some(t) = f.run.target_relative_error {
+        if !(t.is_finite() && t > 0.0 && t < 1.0) {
+            return Err(bad(
+                "run.target_relative_error",
+                t,
+                "a relative standard error in (0, 1), e.g. 0.01",
             ));
         }
     }

@@ -141,6 +141,10 @@ pub struct Run {
     pub seed: u64,
     /// Strain between samples of the measured time series (default 0.01).
     pub sample_strain: Option<f64>,
+    /// Stop before `strain` once the relative standard errors of tau_xy and
+    /// tau_yy over the steady window are both at most this (e.g. 0.01);
+    /// `strain` is then the maximum. Checked every `STOP_CHECK_STRAIN`.
+    pub target_relative_error: Option<f64>,
 }
 
 /// `run.dt`: seconds, or a fraction of a binary contact time.
