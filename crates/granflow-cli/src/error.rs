@@ -11,6 +11,8 @@ pub enum CliError {
     Usage(String),
     /// A valid request failed (exit status 1).
     Failed(String),
+    /// Stopped by SIGINT or SIGTERM after saving what was measured (exit status 130).
+    Interrupted(String),
 }
 
 impl CliError {
@@ -19,6 +21,7 @@ impl CliError {
         match self {
             CliError::Usage(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::Interrupted(_) => 130,
         }
     }
 }
@@ -26,7 +29,7 @@ impl CliError {
 impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            CliError::Usage(m) | CliError::Failed(m) => f.write_str(m),
+            CliError::Usage(m) | CliError::Failed(m) | CliError::Interrupted(m) => f.write_str(m),
         }
     }
 }

@@ -17,4 +17,5 @@ pub mod error;
 pub mod output;
 pub mod progress;
 pub mod run;
+pub mod signals;
 pub mod sweep;

@@ -259,6 +259,7 @@ pub fn run_case(
     let target_error = case.file.run.target_relative_error;
     let mut next_check = STOP_CHECK_STRAIN;
     let mut stopped_early = false;
+    let mut interrupted = false;
     // Segments end at the snapshot strains (and at the target); inside a
     // segment the progress callback stops `run_to_strain` every
     // FLUSH_INTERVAL so that the series reach the file.
@@ -270,7 +271,7 @@ pub fn run_case(
         while sim.steps() < steps_for(end) {
             let r = sim.run_to_strain(end, |p| {
                 bar.update(p.step, p.strain);
-                if last_flush.elapsed() >= FLUSH_INTERVAL {
+                if last_flush.elapsed() >= FLUSH_INTERVAL || crate::signals::interrupted() {
                     ControlFlow::Break(())
                 } else {
                     ControlFlow::Continue(())
@@ -280,6 +281,10 @@ pub fn run_case(
             last_flush = Instant::now();
             if let Err(e) = r {
                 failure = Some(e);
+                break 'run;
+            }
+            if crate::signals::interrupted() {
+                interrupted = true;
                 break 'run;
             }
             if let Some(t) = target_error {
@@ -300,11 +305,21 @@ pub fn run_case(
     h5.append(sim.samples())?;
     bar.finish();
     let summary = sim.summary();
-    let message = failure.as_ref().map(|e| e.to_string());
+    let message = match (&failure, interrupted) {
+        (Some(e), _) => Some(e.to_string()),
+        (None, true) => Some(format!(
+            "interrupted by a signal at step {} (strain {:.4})",
+            sim.steps(),
+            sim.strain()
+        )),
+        (None, false) => None,
+    };
     let text = SummaryJson {
         case: &case.file.name,
         status: if failure.is_some() {
             "failed"
+        } else if interrupted {
+            "interrupted"
         } else {
             "completed"
         },
@@ -317,6 +332,13 @@ pub fn run_case(
     .to_text()?;
     h5.finish(&text)?;
     crate::output::write_atomic(&paths.summary, &text)?;
+    if let (Some(m), true) = (&message, interrupted && failure.is_none()) {
+        return Err(CliError::Interrupted(format!(
+            "{m}; measurements so far written to {} and {}",
+            paths.summary.display(),
+            paths.hdf5.display()
+        )));
+    }
     if let Some(m) = message {
         return Err(CliError::Failed(format!(
             "{m} (measurements so far written to {} and {})",

@@ -586,3 +586,52 @@ fn target_relative_error_stops_the_run_early_and_says_so() {
         stderr(&out)
     );
 }
+
+#[test]
+fn sigterm_and_sigint_save_the_measurements_and_exit_130() {
+    for signal in ["-TERM", "-INT"] {
+        let case = fixtures("good").join("linear-small.toml");
+        let out = scratch(&format!("signal{signal}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_granflow"))
+            .args([
+                "run",
+                case.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+                "--set",
+                "run.strain=100000",
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("granflow starts");
+        // Wait until the run is under way (its HDF5 file exists).
+        let partial = out.join("run.h5.partial");
+        let t0 = std::time::Instant::now();
+        while !partial.exists() && t0.elapsed().as_secs() < 20 {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let status = Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(status.success());
+        let o = child.wait_with_output().expect("granflow exits");
+        assert_eq!(o.status.code(), Some(130), "{signal}: {}", stderr(&o));
+        assert!(
+            stderr(&o).starts_with("error: interrupted by a signal at step"),
+            "{}",
+            stderr(&o)
+        );
+        let s = read_json(&out.join("summary.json"));
+        assert_eq!(s["status"], "interrupted");
+        assert!(s["steps"].as_u64().unwrap() > 0);
+        // The HDF5 file was closed cleanly under its final name.
+        let f = hdf5::File::open(out.join("run.h5")).expect("run.h5 opens");
+        let n = f.dataset("series/strain").expect("series").size();
+        assert!(n > 0);
+        assert!(!partial.exists());
+    }
+}
