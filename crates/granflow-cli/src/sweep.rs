@@ -286,6 +286,11 @@ pub fn run_sweep(path: &Path, options: &SweepOptions) -> Result<SweepOutcome, Cl
             s.spawn(move || {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build();
                 loop {
+                    // After SIGINT/SIGTERM no new case starts; running ones
+                    // save what they measured and are redone on resume.
+                    if crate::signals::interrupted() {
+                        break;
+                    }
                     let k = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&i) = todo.get(k) else { break };
                     if tx.send(Event::Started(i)).is_err() {
