@@ -1,4 +1,4 @@
-"""Command line: ``python -m granflow.reproduce {collisions,validation,shear,dt} [--out DIR]``."""
+"""Command line: ``python -m granflow.reproduce {collisions,validation,shear,dt,paper} [--out DIR]``."""
 
 import argparse
 import sys
@@ -14,6 +14,9 @@ def main(argv=None) -> int:
     shr = sub.add_parser("shear", help="Figs. 3-7 and the nonlinear/linear table from a sweep's results.json")
     shr.add_argument("--results", required=True, help="results.json of granflow sweep (docs/sweeps.md)")
     shr.add_argument("--out", default="docs", help="output folder (default: docs)")
+    pap = sub.add_parser("paper", help="docs/ji-shen-2006.md: the paper's statements tested on a sweep's results")
+    pap.add_argument("--results", required=True, help="results.json of granflow sweep")
+    pap.add_argument("--out", default="docs", help="output folder (default: docs)")
     dts = sub.add_parser("dt", help="bulk speed against error of the time step")
     dts.add_argument("--out", default="docs", help="output folder (default: docs)")
     args = parser.parse_args(argv)
@@ -29,6 +32,10 @@ def main(argv=None) -> int:
         from . import shear
 
         shear.write_all(args.results, args.out)
+    elif args.what == "paper":
+        from . import paper
+
+        print(paper.write_page(args.results, args.out))
     elif args.what == "dt":
         from . import dt_study
 
