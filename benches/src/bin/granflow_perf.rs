@@ -3,10 +3,13 @@
 //!
 //! ```text
 //! granflow-perf [--law linear|hertz-quarter|hertz-half] [--phi 0.6] [--s 0.01]
-//!               [--side 10] [--steps 20000 | --strain X] [--threads 1]
+//!               [--side 10 | --n 1135] [--steps 20000 | --strain X] [--threads 1]
 //!               [--fraction 50] [--skin 0.2] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //! ```
+//! `--n` sets the cubic box side holding about that many particles at the
+//! given solid fraction ([`granflow_benches::side_for`]; `--n 1e5` for the
+//! scaling runs).
 //! Prints one JSON object per repetition: particles, steps, wall seconds,
 //! particle-steps/s, rebuilds, listed pairs, and tau*_xy, tau*_yy and the
 //! coordination averaged over the samples after `--avg-from-strain`.
@@ -21,6 +24,7 @@ struct Args {
     phi: f64,
     s: f64,
     side: f64,
+    n: Option<f64>,
     steps: Option<u64>,
     strain: Option<f64>,
     threads: usize,
@@ -40,6 +44,7 @@ fn parse() -> std::result::Result<Args, String> {
         phi: 0.6,
         s: 0.01,
         side: 10.0,
+        n: None,
         steps: None,
         strain: None,
         threads: 1,
@@ -65,6 +70,7 @@ fn parse() -> std::result::Result<Args, String> {
             "--phi" => a.phi = num(&v)?,
             "--s" => a.s = num(&v)?,
             "--side" => a.side = num(&v)?,
+            "--n" => a.n = Some(num(&v)?),
             "--steps" => a.steps = Some(num(&v)? as u64),
             "--strain" => a.strain = Some(num(&v)?),
             "--threads" => a.threads = num(&v)? as usize,
@@ -77,6 +83,9 @@ fn parse() -> std::result::Result<Args, String> {
             "--sample-interval" => a.sample_interval = num(&v)? as u64,
             _ => return Err(format!("unknown option {k}")),
         }
+    }
+    if let Some(n) = a.n {
+        a.side = granflow_benches::side_for(n, a.phi);
     }
     Ok(a)
 }

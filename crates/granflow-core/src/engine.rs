@@ -24,10 +24,28 @@
 //! chunk functions run in a plain loop. Each pair force is computed once
 //! (half list), at the price of one extra pass over `f_pair`.
 //!
+//! On one thread the pair loop scatters `-F` to j directly and stores the
+//! pair forces only on the last evaluation of a [`Simulation::step`] call
+//! (for [`Simulation::contacts`]); the bits are the same either way.
+//!
+//! # Spatial sorting
+//! At every neighbour-list build the working arrays (positions, velocities,
+//! accelerations, masses) are renumbered in the cell order of the linked
+//! cells, so that the neighbours of a row are near in memory at any N and
+//! the build skips whole cells of lower index. `perm` maps working indices
+//! to the original particle ids: every public accessor (positions,
+//! velocities, accelerations, contacts, errors naming particles) is in the
+//! original order, and contact birth steps are renumbered with their pairs
+//! ([`NeighborList`](crate::neighbor::NeighborList) `renumber`). The order is
+//! a serial counting sort, the same for any number of threads.
+//!
 //! # Safety checks
 //! A non-finite position or velocity, or an overlap above
 //! [`MAX_OVERLAP_OVER_RADIUS`] of the smaller radius, stops the run with
 //! [`Error::NoConvergence`] naming the step, strain, particles and overlap.
+//! Both checks are per chunk on the common path (a sum of the drifted
+//! coordinates must stay finite; the chunk's largest overlap must stay below
+//! the limit for the smallest radius) and search the chunk only when they fail.
 //!
 //! # Time step and its stability limit
 //! See [`TimeStep`] for the choices. [`SimulationSpec::validate`] rejects a
@@ -569,6 +587,14 @@ struct PairCtx<'a, L> {
     code: &'a [u8],
     row_start: &'a [u32],
     step: u64,
+    /// Smallest radius (m): a chunk whose largest overlap stays below
+    /// `MAX_OVERLAP_OVER_RADIUS r_min` needs no per-pair safety check.
+    r_min: f64,
+    /// Store each pair force in `f_pair`. Always with several threads (the
+    /// gather reads them); on one thread only on the last evaluation of a
+    /// call (for [`Simulation::contacts`]), which halves the memory traffic
+    /// of the pair loop at large N.
+    store: bool,
 }
 
 /// Pair forces of the rows of particles `first..first + f_row.len()` of the
@@ -581,7 +607,7 @@ struct PairCtx<'a, L> {
 /// order), and the row sum is added to it; otherwise `out` holds the chunk's
 /// row sums and [`particle_pass`] gathers the rest in the same order, so
 /// both give the same bits.
-fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
+fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
     rows: std::ops::Range<usize>,
     out: &mut [[f64; 3]],
@@ -591,6 +617,9 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
     let mut st = PairStats::default();
     // Symmetric virial: xx, xy, xz, yy, yz, zz.
     let mut w = [0.0f64; 6];
+    // Largest overlap of any pair within reach (touching or clamped).
+    let mut xmax = 0.0f64;
+    let all_rows = rows.clone();
     let first = rows.start;
     let p0 = ctx.row_start[first] as usize;
     let base = if SCATTER { 0 } else { first };
@@ -599,14 +628,12 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
         let a = ctx.xr[i];
         let vi = ctx.vel[i];
         let mut acc = [0.0f64; 3];
-        let fps = &mut f_pair[pa - p0..pb - p0];
-        for (((pr, &code), fp), p) in ctx.pair[pa..pb]
-            .iter()
-            .zip(&ctx.code[pa..pb])
-            .zip(fps.iter_mut())
-            .zip(pa..)
-        {
-            let j = pr[1] as usize;
+        // Equal-length slices and an index loop: no bounds checks inside.
+        let prs = &ctx.pair[pa..pb];
+        let codes = &ctx.code[pa..pb][..prs.len()];
+        let fps = &mut f_pair[pa - p0..pb - p0][..prs.len()];
+        for k in 0..prs.len() {
+            let (j, code, fp, p) = (prs[k][1] as usize, codes[k], &mut fps[k], pa + k);
             let s = &ctx.shift[code as usize & (IMAGE_TABLE - 1)];
             let b = &ctx.xr[j];
             let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
@@ -617,15 +644,24 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
                 let dist = r2.sqrt();
                 let x = reach - dist;
                 let inv = 1.0 / dist;
-                let n = [d[0] * inv, d[1] * inv, d[2] * inv];
                 let vj = &ctx.vel[j];
                 let dv = [vi[0] - vj[0] - s[3], vi[1] - vj[1], vi[2] - vj[2]];
-                let xdot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2]);
+                let xdot = -(dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2]) * inv;
                 let raw = ctx.law.force(x, xdot);
-                let fm = if ctx.clamped { raw.max(0.0) } else { raw };
-                touching = !ctx.clamped || raw > 0.0;
-                let f = [fm * n[0], fm * n[1], fm * n[2]];
-                *fp = f;
+                // (Comparisons rather than f64::max: no NaN fix-up code;
+                // a NaN force fails the finite checks of the next drift.)
+                let fm = if CLAMP && (raw <= 0.0 || raw.is_nan()) {
+                    0.0
+                } else {
+                    raw
+                };
+                touching = !CLAMP || raw > 0.0;
+                // F = (fm / |r|) r: the virial sum_c r F is then g r r.
+                let g = fm * inv;
+                let f = [g * d[0], g * d[1], g * d[2]];
+                if ctx.store {
+                    *fp = f;
+                }
                 acc[0] += f[0];
                 acc[1] += f[1];
                 acc[2] += f[2];
@@ -635,10 +671,15 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
                     o[1] -= f[1];
                     o[2] -= f[2];
                 }
+                if CLAMP && x > xmax {
+                    xmax = x;
+                }
                 if touching {
                     st.contacts += 1;
                     st.overlap_sum += x;
-                    st.overlap_max = st.overlap_max.max(x);
+                    if x > st.overlap_max {
+                        st.overlap_max = x;
+                    }
                     w[0] += d[0] * f[0];
                     w[1] += d[0] * f[1];
                     w[2] += d[0] * f[2];
@@ -646,16 +687,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
                     w[4] += d[1] * f[2];
                     w[5] += d[2] * f[2];
                 }
-                // Safety check without a division on the common path.
-                let rmin = a[3].min(b[3]);
-                if x > MAX_OVERLAP_OVER_RADIUS * rmin || x.is_nan() {
-                    let ratio = x / rmin;
-                    if ratio > st.worst || ratio.is_nan() {
-                        st.worst = if ratio.is_nan() { f64::INFINITY } else { ratio };
-                        st.worst_pair = p;
-                    }
-                }
-            } else {
+            } else if ctx.store {
                 *fp = [0.0; 3];
             }
             if TRACK {
@@ -681,7 +713,40 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool>(
         }
     }
     st.virial = [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]];
+    if !CLAMP {
+        // Every pair within reach is touching.
+        xmax = st.overlap_max;
+    }
+    if xmax > MAX_OVERLAP_OVER_RADIUS * ctx.r_min {
+        (st.worst, st.worst_pair) = worst_overlap(ctx, all_rows);
+    }
     st
+}
+
+/// The largest overlap over the smaller radius among the pairs of `rows`
+/// and its pair index, if above [`MAX_OVERLAP_OVER_RADIUS`] (else 0): the
+/// slow path of the safety check, taken only when a chunk's largest overlap
+/// exceeds the limit for the smallest radius.
+fn worst_overlap<L>(ctx: &PairCtx<'_, L>, rows: std::ops::Range<usize>) -> (f64, usize) {
+    let (mut worst, mut at) = (0.0f64, 0usize);
+    for i in rows {
+        let a = ctx.xr[i];
+        for p in ctx.row_start[i] as usize..ctx.row_start[i + 1] as usize {
+            let j = ctx.pair[p][1] as usize;
+            let s = &ctx.shift[ctx.code[p] as usize & (IMAGE_TABLE - 1)];
+            let b = &ctx.xr[j];
+            let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let reach = a[3] + b[3];
+            if r2 < reach * reach {
+                let ratio = (reach - r2.sqrt()) / a[3].min(b[3]);
+                if ratio > MAX_OVERLAP_OVER_RADIUS && ratio > worst {
+                    (worst, at) = (ratio, p);
+                }
+            }
+        }
+    }
+    (worst, at)
 }
 
 // What one particle pass does after the pair forces:
@@ -726,22 +791,33 @@ fn particle_pass<const PASS: u8>(
     use crate::integrate::{drift, kick};
     let mut st = DriftStats::default();
     let mut max2 = 0.0f64;
+    // Sum of every drifted coordinate and velocity: a NaN or infinity
+    // anywhere makes it non-finite (then the chunk is searched again).
+    let mut check = 0.0f64;
     let gather = PASS != KICK_DRIFT;
     let first_kick = PASS == GATHER_KICK || PASS == GATHER_KICK_DRIFT;
     let drifts = PASS == GATHER_KICK_DRIFT || PASS == KICK_DRIFT;
-    for (k, ((((v, a), r), d), im)) in c
-        .vel
-        .iter_mut()
-        .zip(c.acc.iter_mut())
-        .zip(c.xr.iter_mut())
-        .zip(c.disp.iter_mut())
-        .zip(c.inv_mass)
-        .enumerate()
-    {
+    // Equal-length slices and an index loop: no bounds checks inside.
+    let len = c.vel.len();
+    let (vel, accel, xr, disp) = (
+        &mut c.vel[..len],
+        &mut c.acc[..len],
+        &mut c.xr[..len],
+        &mut c.disp[..len],
+    );
+    let (f_row, inv_mass) = (&c.f_row[..len], &c.inv_mass[..len]);
+    for k in 0..len {
+        let (v, a, r, d, im) = (
+            &mut vel[k],
+            &mut accel[k],
+            &mut xr[k],
+            &mut disp[k],
+            inv_mass[k],
+        );
         let i = c.first + k;
         if gather {
             let f = if scattered {
-                c.f_row[k]
+                f_row[k]
             } else {
                 let mut f = [0.0f64; 3];
                 for &p in &jinc[jinc_start[i] as usize..jinc_start[i + 1] as usize] {
@@ -750,7 +826,7 @@ fn particle_pass<const PASS: u8>(
                     f[1] -= fp[1];
                     f[2] -= fp[2];
                 }
-                let r = &c.f_row[k];
+                let r = &f_row[k];
                 [f[0] + r[0], f[1] + r[1], f[2] + r[2]]
             };
             a[0] = f[0] * im;
@@ -774,13 +850,18 @@ fn particle_pass<const PASS: u8>(
             r[1] = drift(r[1], v[1], dt);
             r[2] = drift(r[2], v[2], dt);
             let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            max2 = max2.max(d2);
-            // A NaN or infinity anywhere makes the sum non-finite.
-            let sum = r[0] + r[1] + r[2] + v[0] + v[1] + v[2];
-            if !sum.is_finite() && st.bad.is_none() {
-                st.bad = Some(i);
+            if d2 > max2 {
+                max2 = d2;
             }
+            check += (r[0] + r[1] + r[2]) + (v[0] + v[1] + v[2]);
         }
+    }
+    if drifts && !check.is_finite() {
+        st.bad = xr
+            .iter()
+            .zip(vel.iter())
+            .position(|(r, v)| !(r[0] + r[1] + r[2] + v[0] + v[1] + v[2]).is_finite());
+        st.bad = st.bad.map(|k| c.first + k);
     }
     st.max_disp = max2.sqrt();
     st
@@ -791,7 +872,7 @@ fn particle_pass<const PASS: u8>(
 /// and per-chunk statistics do not depend on the number of threads, and
 /// nothing is allocated. `f_row`, `f_pair`, `births` and `stats` start at
 /// chunk `lo`.
-fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool>(
+fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
     lo: usize,
     hi: usize,
@@ -803,7 +884,7 @@ fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool>(
     let n = ctx.xr.len();
     if hi - lo == 1 {
         let rows = lo * PARTICLE_CHUNK..(hi * PARTICLE_CHUNK).min(n);
-        stats[0] = pair_rows::<L, TRACK, false>(ctx, rows, f_row, f_pair, births);
+        stats[0] = pair_rows::<L, TRACK, false, CLAMP>(ctx, rows, f_row, f_pair, births);
         return;
     }
     let mid = (lo + hi) / 2;
@@ -815,8 +896,8 @@ fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool>(
     let (b0, b1) = births.split_at_mut(if TRACK { split_pair } else { 0 });
     let (s0, s1) = stats.split_at_mut(mid - lo);
     rayon::join(
-        || pair_chunks_parallel::<L, TRACK>(ctx, lo, mid, r0, p0, b0, s0),
-        || pair_chunks_parallel::<L, TRACK>(ctx, mid, hi, r1, p1, b1, s1),
+        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, lo, mid, r0, p0, b0, s0),
+        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, mid, hi, r1, p1, b1, s1),
     );
 }
 
@@ -845,6 +926,16 @@ pub struct Simulation {
     xr: Vec<[f64; 4]>,
     /// Working velocities (no Lees–Edwards jump since the last build).
     vel: Vec<[f64; 3]>,
+    /// Working accelerations, masses and inverse masses.
+    acc: Vec<[f64; 3]>,
+    mass: Vec<f64>,
+    inv_mass: Vec<f64>,
+    /// Spatial sorting: the working arrays (and the neighbour list) hold
+    /// the particles in cell order from the last build; `perm[k]` is the
+    /// public (original) id of working particle `k`.
+    perm: Vec<u32>,
+    /// Smallest radius (m).
+    r_min: f64,
     f_pair: Vec<[f64; 3]>,
     f_row: Vec<[f64; 3]>,
     shift: [[f64; 4]; IMAGE_TABLE],
@@ -896,6 +987,13 @@ impl Simulation {
             &domain,
             spec.track_contact_durations,
         )?;
+        let r_min = particles
+            .radius
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
+        let mass = particles.mass.clone();
+        let inv_mass = particles.inv_mass.clone();
         let mut sim = Simulation {
             spec,
             run,
@@ -904,6 +1002,11 @@ impl Simulation {
             nl,
             xr: Vec::new(),
             vel: Vec::new(),
+            acc: vec![[0.0; 3]; run.n_particles],
+            mass: Vec::new(),
+            inv_mass: Vec::new(),
+            perm: (0..run.n_particles as u32).collect(),
+            r_min: 0.0,
             f_pair: Vec::new(),
             f_row: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
@@ -918,6 +1021,9 @@ impl Simulation {
             wall_seconds: 0.0,
             threads: 1,
         };
+        sim.mass = mass;
+        sim.inv_mass = inv_mass;
+        sim.r_min = r_min;
         sim.refresh_forces()?;
         Ok(sim)
     }
@@ -926,16 +1032,15 @@ impl Simulation {
     /// recompute forces and accelerations (after an external change of state).
     fn refresh_forces(&mut self) -> Result<()> {
         let n = self.particles.len();
+        let p = &self.particles;
         self.xr.clear();
-        self.xr.extend(
-            self.particles
-                .position
-                .iter()
-                .zip(&self.particles.radius)
-                .map(|(p, r)| [p[0], p[1], p[2], *r]),
-        );
+        self.xr.extend(self.perm.iter().map(|&o| {
+            let (r, rad) = (p.position[o as usize], p.radius[o as usize]);
+            [r[0], r[1], r[2], rad]
+        }));
         self.vel.clear();
-        self.vel.extend_from_slice(&self.particles.velocity);
+        self.vel
+            .extend(self.perm.iter().map(|&o| p.velocity[o as usize]));
         self.f_row.resize(n, [0.0; 3]);
         self.drift_stats
             .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
@@ -944,9 +1049,9 @@ impl Simulation {
         let track = self.spec.track_contact_durations;
         let law = self.spec.law;
         with_law!(law, l => if track {
-            self.pair_forces::<_, true>(l, parallel)
+            self.pair_forces::<_, true>(l, parallel, true)
         } else {
-            self.pair_forces::<_, false>(l, parallel)
+            self.pair_forces::<_, false>(l, parallel, true)
         })?;
         self.particle_pass::<GATHER>(parallel);
         self.publish();
@@ -964,6 +1069,7 @@ impl Simulation {
             r[1] = p[1];
             r[2] = p[2];
         }
+        self.sort_by_cell();
         let e = self
             .nl
             .rebuild_packed(&self.domain, &self.xr, self.step, parallel);
@@ -971,6 +1077,33 @@ impl Simulation {
         self.ended.steps += e.steps;
         self.build_step = self.step;
         self.update_shifts();
+    }
+
+    /// Spatial sorting: renumber the working particles in the neighbour
+    /// list's cell order (contiguous cells, so a row's neighbours are near
+    /// in memory at any N), carrying the contact birth steps over to the
+    /// new numbering. Deterministic (serial counting sort).
+    fn sort_by_cell(&mut self) {
+        let order = self.nl.cell_order(&self.xr);
+        if order.iter().enumerate().all(|(k, &o)| k == o as usize) {
+            return;
+        }
+        fn gather<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let new: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
+            *v = new;
+        }
+        let order = order.to_vec();
+        gather(&mut self.xr, &order);
+        gather(&mut self.vel, &order);
+        gather(&mut self.acc, &order);
+        gather(&mut self.mass, &order);
+        gather(&mut self.inv_mass, &order);
+        gather(&mut self.perm, &order);
+        let mut new_of_old = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            new_of_old[o as usize] = k as u32;
+        }
+        self.nl.renumber(&new_of_old);
     }
 
     /// The image shift table at the current step (see [`ImageCode`]): the
@@ -987,19 +1120,18 @@ impl Simulation {
         }
     }
 
-    /// Copy the working state into the public one, in the box.
+    /// Copy the working state into the public one (original particle
+    /// order), in the box.
     fn publish(&mut self) {
         let dom = self.domain;
         let p = &mut self.particles;
-        for ((r, v), (pos, vel)) in self
-            .xr
-            .iter()
-            .zip(&self.vel)
-            .zip(p.position.iter_mut().zip(p.velocity.iter_mut()))
-        {
-            *pos = [r[0], r[1], r[2]];
-            *vel = *v;
-            dom.periodize(pos, vel);
+        for (((r, v), a), &o) in self.xr.iter().zip(&self.vel).zip(&self.acc).zip(&self.perm) {
+            let o = o as usize;
+            let (mut pos, mut vel) = ([r[0], r[1], r[2]], *v);
+            dom.periodize(&mut pos, &mut vel);
+            p.position[o] = pos;
+            p.velocity[o] = vel;
+            p.acceleration[o] = *a;
         }
     }
 
@@ -1007,6 +1139,7 @@ impl Simulation {
         &mut self,
         law: L,
         parallel: bool,
+        store: bool,
     ) -> Result<()> {
         let np = self.nl.pair.len();
         let n = self.xr.len();
@@ -1024,18 +1157,21 @@ impl Simulation {
             code: &self.nl.code,
             row_start: &self.nl.row_start,
             step: self.step,
+            r_min: self.r_min,
+            store,
         };
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
         if parallel {
-            pair_chunks_parallel::<L, TRACK>(
-                &ctx,
-                0,
-                n_chunks,
+            let (fr, fp, st) = (
                 &mut self.f_row,
                 &mut self.f_pair,
-                births,
                 &mut self.pair_stats[..n_chunks],
             );
+            if ctx.clamped {
+                pair_chunks_parallel::<L, TRACK, true>(&ctx, 0, n_chunks, fr, fp, births, st);
+            } else {
+                pair_chunks_parallel::<L, TRACK, false>(&ctx, 0, n_chunks, fr, fp, births, st);
+            }
         } else {
             // One thread: scatter into the force array (same bits).
             self.f_row.iter_mut().for_each(|f| *f = [0.0; 3]);
@@ -1050,7 +1186,11 @@ impl Simulation {
                 let (b, b_tail) =
                     std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
                 b_rest = b_tail;
-                *st = pair_rows::<L, TRACK, true>(&ctx, rows, &mut self.f_row, fp, b);
+                *st = if ctx.clamped {
+                    pair_rows::<L, TRACK, true, true>(&ctx, rows, &mut self.f_row, fp, b)
+                } else {
+                    pair_rows::<L, TRACK, true, false>(&ctx, rows, &mut self.f_row, fp, b)
+                };
             }
         }
         let mut worst = PairStats::default();
@@ -1065,7 +1205,11 @@ impl Simulation {
         if worst.worst > MAX_OVERLAP_OVER_RADIUS {
             self.publish();
             let [i, j] = self.nl.pair[worst.worst_pair];
-            let (i, j) = (i as usize, j as usize);
+            let (i, j) = (
+                self.perm[i as usize] as usize,
+                self.perm[j as usize] as usize,
+            );
+            let (i, j) = (i.min(j), i.max(j));
             let (d, _) = self
                 .domain
                 .separation(&self.particles.position[i], &self.particles.position[j]);
@@ -1091,7 +1235,6 @@ impl Simulation {
         let f_pair = &self.f_pair;
         let jinc_start = &self.nl.jinc_start;
         let jinc = &self.nl.jinc;
-        let p = &mut self.particles;
         let run = |c: usize, fr, im, v, a, x, d| {
             particle_pass::<PASS>(
                 !parallel,
@@ -1116,9 +1259,9 @@ impl Simulation {
         if parallel {
             self.f_row
                 .par_chunks(PARTICLE_CHUNK)
-                .zip(p.inv_mass.par_chunks(PARTICLE_CHUNK))
+                .zip(self.inv_mass.par_chunks(PARTICLE_CHUNK))
                 .zip(self.vel.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(p.acceleration.par_chunks_mut(PARTICLE_CHUNK))
+                .zip(self.acc.par_chunks_mut(PARTICLE_CHUNK))
                 .zip(self.xr.par_chunks_mut(PARTICLE_CHUNK))
                 .zip(self.nl.disp.par_chunks_mut(PARTICLE_CHUNK))
                 .zip(self.drift_stats.par_iter_mut())
@@ -1130,9 +1273,9 @@ impl Simulation {
             for (c, ((((((fr, im), v), a), x), d), s)) in self
                 .f_row
                 .chunks(PARTICLE_CHUNK)
-                .zip(p.inv_mass.chunks(PARTICLE_CHUNK))
+                .zip(self.inv_mass.chunks(PARTICLE_CHUNK))
                 .zip(self.vel.chunks_mut(PARTICLE_CHUNK))
-                .zip(p.acceleration.chunks_mut(PARTICLE_CHUNK))
+                .zip(self.acc.chunks_mut(PARTICLE_CHUNK))
                 .zip(self.xr.chunks_mut(PARTICLE_CHUNK))
                 .zip(self.nl.disp.chunks_mut(PARTICLE_CHUNK))
                 .zip(self.drift_stats.iter_mut())
@@ -1169,6 +1312,7 @@ impl Simulation {
             let next = self.step + 1;
             self.domain.set_time(next as f64 * self.run.dt);
             if let Some(i) = drifted {
+                let i = self.perm[i];
                 self.step = next;
                 break Err(Error::NoConvergence(format!(
                     "step {next} (strain {:.4}): particle {i} has a non-finite position or velocity; the integration is unstable: try a smaller dt (a larger contact_time_fraction)",
@@ -1184,7 +1328,13 @@ impl Simulation {
             } else {
                 self.update_shifts();
             }
-            if let Err(e) = self.pair_forces::<L, TRACK>(law, parallel) {
+            let store = parallel || self.step == end;
+            if let Err(e) = self.pair_forces::<L, TRACK>(law, parallel, store) {
+                if !store {
+                    // Leave consistent pair forces for `contacts()`; the same
+                    // step evaluated again gives the same error.
+                    let _ = self.pair_forces::<L, TRACK>(law, parallel, true);
+                }
                 break Err(e);
             }
             let chunks = self.xr.len().div_ceil(PARTICLE_CHUNK);
@@ -1275,7 +1425,7 @@ impl Simulation {
         let dom = &self.domain;
         let mut pk = [[0.0f64; 3]; 3];
         let mut fluct = 0.0;
-        for ((r, v), m) in self.xr.iter().zip(&self.vel).zip(&p.mass) {
+        for ((r, v), m) in self.xr.iter().zip(&self.vel).zip(&self.mass) {
             let u = dom.peculiar_velocity(&[r[0], r[1], r[2]], v);
             for a in 0..3 {
                 for b in 0..3 {
@@ -1524,7 +1674,16 @@ impl Simulation {
         let clamped = self.spec.tension == Tension::Clamped;
         let mut out = Vec::new();
         for (pair, f) in self.nl.pair.iter().zip(&self.f_pair) {
-            let (i, j) = (pair[0] as usize, pair[1] as usize);
+            let (i, j) = (
+                self.perm[pair[0] as usize] as usize,
+                self.perm[pair[1] as usize] as usize,
+            );
+            // Public ids: i < j, branch and force seen from i.
+            let (i, j, f) = if i < j {
+                (i, j, *f)
+            } else {
+                (j, i, [-f[0], -f[1], -f[2]])
+            };
             let (d, _) = self.domain.separation(&p.position[i], &p.position[j]);
             let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             let x = p.radius[i] + p.radius[j] - dist;
@@ -1534,10 +1693,11 @@ impl Simulation {
                     j,
                     overlap: x,
                     branch: d,
-                    force: *f,
+                    force: f,
                 });
             }
         }
+        out.sort_unstable_by_key(|c| (c.i, c.j));
         out
     }
 

@@ -14,10 +14,16 @@
 //! * below the bottom layer (image `k = -1`, displaced by `-delta`): layer
 //!   `n_y - 1`, columns `c_x + s - 1 ..= c_x + s + 2`;
 //!
-//! one extra column because `delta` is not a multiple of `w_x`. Duplicate
-//! cells (boxes only a few cells wide) are removed, so every pair closer than
-//! `r_cut` by the minimum image ([`LeesEdwards::separation`]) is found exactly
-//! once from its lower index.
+//! one extra column because `delta` is not a multiple of `w_x`. Each stencil
+//! entry is a cell together with the image code ([`ImageCode`]) that brings
+//! it next to the central cell (`m = floor(column / n_x)`, `n = floor(layer_z / n_z)`),
+//! so the build computes `r_i - r_j - S` without a minimum-image search; the
+//! image within the cut-off is unique (sides >= 2 r_cut), hence the one
+//! [`LeesEdwards::separation`] picks. Duplicate entries (boxes only a few
+//! cells wide) are removed, so every pair closer than `r_cut` by the minimum
+//! image is found exactly once from its lower index. When the particles are
+//! numbered in cell order (the engine sorts them at every build), cells of
+//! lower index hold only `j < i` and are skipped whole.
 //!
 //! # Verlet list and the rebuild criterion
 //! The list holds every pair `i < j` with `|r_ij| < R_i + R_j + skin`, grouped
@@ -90,6 +96,9 @@ pub struct NeighborList {
     old_row_start: Vec<u32>,
     row_buf: Vec<u32>,
     stencil_cells: Vec<[u32; 36]>,
+    /// Image code of each stencil entry (the same cell may appear with
+    /// several images in boxes only a few cells wide).
+    stencil_codes: Vec<[u8; 36]>,
     stencil_len: Vec<u8>,
     stencil_shift: i64,
     /// Positions and radii in cell order (sequential candidate loads).
@@ -155,6 +164,7 @@ impl NeighborList {
             old_row_start: vec![0; n + 1],
             row_buf: Vec::new(),
             stencil_cells: vec![[0; 36]; total],
+            stencil_codes: vec![[0; 36]; total],
             stencil_len: vec![0; total],
             stencil_shift: -1,
             sorted_xr: vec![[0.0; 4]; n],
@@ -239,43 +249,125 @@ impl NeighborList {
         (cx * self.ncell[1] + cy) * self.ncell[2] + cz
     }
 
-    /// The deduplicated cells that may hold neighbours of cell `c` (module docs).
-    fn stencil(&self, c: [usize; 3], shift: i64, out: &mut [u32; 36]) -> usize {
+    /// The deduplicated `(cell, image code)` entries that may hold
+    /// neighbours of cell `c` (module docs): the image code of an entry is
+    /// the box shift that brings that cell next to `c`.
+    fn stencil(
+        &self,
+        c: [usize; 3],
+        shift: i64,
+        out: &mut [u32; 36],
+        codes: &mut [u8; 36],
+    ) -> usize {
         let [nx, ny, nz] = [
             self.ncell[0] as i64,
             self.ncell[1] as i64,
             self.ncell[2] as i64,
         ];
         let (cx, cy, cz) = (c[0] as i64, c[1] as i64, c[2] as i64);
+        let mut keys = [0u64; 36];
         let mut n = 0;
         for dy in -1..=1 {
             let ly = cy + dy;
-            let (layer, first, last) = if ly < 0 {
-                (ny - 1, cx + shift - 1, cx + shift + 2)
+            let (layer, first, last, k) = if ly < 0 {
+                (ny - 1, cx + shift - 1, cx + shift + 2, -1)
             } else if ly >= ny {
-                (0, cx - shift - 2, cx - shift + 1)
+                (0, cx - shift - 2, cx - shift + 1, 1)
             } else {
-                (ly, cx - 1, cx + 1)
+                (ly, cx - 1, cx + 1, 0)
             };
             for col in first..=last {
                 let mx = col.rem_euclid(nx) as usize;
+                let m = col.div_euclid(nx);
                 for dz in -1..=1 {
-                    let mz = (cz + dz).rem_euclid(nz) as usize;
-                    out[n] = self.flat(mx, layer as usize, mz) as u32;
+                    let z = cz + dz;
+                    let mz = z.rem_euclid(nz) as usize;
+                    let code = ImageCode {
+                        k: k as i8,
+                        m: m as i8,
+                        n: z.div_euclid(nz) as i8,
+                    }
+                    .pack();
+                    keys[n] = ((self.flat(mx, layer as usize, mz) as u64) << 8) | code as u64;
                     n += 1;
                 }
             }
         }
-        let s = &mut out[..n];
+        let s = &mut keys[..n];
         s.sort_unstable();
         let mut m = 0;
         for k in 0..n {
-            if k == 0 || out[k] != out[m - 1] {
-                out[m] = out[k];
+            if k == 0 || keys[k] != keys[m - 1] {
+                keys[m] = keys[k];
                 m += 1;
             }
         }
+        for k in 0..m {
+            out[k] = (keys[k] >> 8) as u32;
+            codes[k] = (keys[k] & 0xff) as u8;
+        }
         m
+    }
+
+    /// Counting-sort `xr` (inside the box) by cell and return the particle
+    /// indices in cell order (stable: by index within a cell). The engine
+    /// renumbers its particles in this order at every build (spatial
+    /// sorting), after which [`rebuild_packed`](Self::rebuild_packed) finds
+    /// the identity order and skips half of the candidates for free.
+    pub(crate) fn cell_order(&mut self, xr: &[[f64; 4]]) -> &[u32] {
+        self.cell_start.iter_mut().for_each(|c| *c = 0);
+        for (i, p) in xr.iter().enumerate() {
+            let c = self.cell_index(&[p[0], p[1], p[2]]);
+            let f = self.flat(c[0], c[1], c[2]);
+            self.cell_of[i] = f as u32;
+            self.cell_start[f + 1] += 1;
+        }
+        for k in 1..self.cell_start.len() {
+            self.cell_start[k] += self.cell_start[k - 1];
+        }
+        let mut fill: Vec<u32> = std::mem::take(&mut self.row_buf);
+        fill.clear();
+        fill.extend_from_slice(&self.cell_start[..self.cell_start.len() - 1]);
+        self.cell_sorted.resize(xr.len(), 0);
+        for i in 0..xr.len() {
+            let f = self.cell_of[i] as usize;
+            self.cell_sorted[fill[f] as usize] = i as u32;
+            fill[f] += 1;
+        }
+        self.row_buf = fill;
+        &self.cell_sorted
+    }
+
+    /// Renumber the particles of the current list (`new_of_old[i]` is the new
+    /// index of particle `i`) so that the next build carries the contact
+    /// birth steps over to the same physical pairs. Only touching pairs are
+    /// kept (the list is rebuilt right after).
+    pub(crate) fn renumber(&mut self, new_of_old: &[u32]) {
+        if !self.track || self.row_start.len() != new_of_old.len() + 1 {
+            return;
+        }
+        let mut kept: Vec<([u32; 2], u64)> = self
+            .pair
+            .iter()
+            .zip(&self.birth)
+            .filter(|(_, &b)| b != NO_CONTACT)
+            .map(|(p, &b)| {
+                let (a, c) = (new_of_old[p[0] as usize], new_of_old[p[1] as usize]);
+                ([a.min(c), a.max(c)], b)
+            })
+            .collect();
+        kept.sort_unstable_by_key(|e| e.0);
+        self.pair.clear();
+        self.birth.clear();
+        self.row_start.iter_mut().for_each(|r| *r = 0);
+        for (p, b) in &kept {
+            self.pair.push(*p);
+            self.birth.push(*b);
+            self.row_start[p[0] as usize + 1] += 1;
+        }
+        for k in 1..self.row_start.len() {
+            self.row_start[k] += self.row_start[k - 1];
+        }
     }
 
     /// Rebuild cells and pairs for positions `pos` (inside the box) and radii
@@ -310,30 +402,10 @@ impl NeighborList {
         use rayon::prelude::*;
         let n = xr.len();
         // Linked cells by counting sort.
-        self.cell_start.iter_mut().for_each(|c| *c = 0);
-        for (i, p) in xr.iter().enumerate() {
-            let c = self.cell_index(&[p[0], p[1], p[2]]);
-            let f = self.flat(c[0], c[1], c[2]);
-            self.cell_of[i] = f as u32;
-            self.cell_start[f + 1] += 1;
-        }
-        for k in 1..self.cell_start.len() {
-            self.cell_start[k] += self.cell_start[k - 1];
-        }
-        {
-            let mut fill: Vec<u32> = std::mem::take(&mut self.row_buf);
-            fill.clear();
-            fill.extend_from_slice(&self.cell_start[..self.cell_start.len() - 1]);
-            self.sorted_xr.resize(n, [0.0; 4]);
-            for (i, p) in xr.iter().enumerate() {
-                let f = self.cell_of[i] as usize;
-                let k = fill[f] as usize;
-                self.cell_sorted[k] = i as u32;
-                self.sorted_xr[k] = *p;
-                fill[f] += 1;
-            }
-            self.row_buf = fill;
-        }
+        self.cell_order(xr);
+        self.sorted_xr.clear();
+        self.sorted_xr
+            .extend(self.cell_sorted.iter().map(|&i| xr[i as usize]));
 
         // Keep the old list for the birth carry-over.
         std::mem::swap(&mut self.pair, &mut self.old_pair);
@@ -352,8 +424,10 @@ impl NeighborList {
                     for cz in 0..self.ncell[2] {
                         let f = self.flat(cx, cy, cz);
                         let mut st = [0u32; 36];
-                        let m = self.stencil([cx, cy, cz], shift, &mut st);
+                        let mut sc = [0u8; 36];
+                        let m = self.stencil([cx, cy, cz], shift, &mut st, &mut sc);
                         self.stencil_cells[f] = st;
+                        self.stencil_codes[f] = sc;
                         self.stencil_len[f] = m as u8;
                     }
                 }
@@ -361,6 +435,19 @@ impl NeighborList {
             self.stencil_shift = shift;
         }
         self.build_offset = domain.offset();
+        let sorted = self
+            .cell_sorted
+            .iter()
+            .enumerate()
+            .all(|(k, &i)| k == i as usize);
+        let l = domain.length();
+        let off = domain.offset();
+        let mut shifts = [[0.0f64; 3]; IMAGE_CODES];
+        for (c, s) in shifts.iter_mut().enumerate() {
+            let ic = ImageCode::unpack(c as u8);
+            let (k, m, n) = (ic.k as f64, ic.m as f64, ic.n as f64);
+            *s = [k * off + m * l[0], k * l[1], n * l[2]];
+        }
 
         // Rows, in fixed chunks of particles.
         let n_chunks = n.div_ceil(BUILD_CHUNK);
@@ -370,14 +457,16 @@ impl NeighborList {
         }
         {
             let ctx = RowCtx {
-                domain,
                 xr,
+                sorted,
+                shifts: &shifts,
                 skin: self.skin,
                 cell_of: &self.cell_of,
                 cell_start: &self.cell_start,
                 cell_sorted: &self.cell_sorted,
                 sorted_xr: &self.sorted_xr,
                 stencil_cells: &self.stencil_cells,
+                stencil_codes: &self.stencil_codes,
                 stencil_len: &self.stencil_len,
             };
             let rows = &mut self.chunk_rows[..n_chunks];
@@ -512,53 +601,73 @@ impl ImageCode {
 }
 
 struct RowCtx<'a> {
-    domain: &'a LeesEdwards,
     xr: &'a [[f64; 4]],
+    /// The particles are in cell order (`cell_sorted` is the identity).
+    sorted: bool,
+    /// Image shift `S` of each image code at the build.
+    shifts: &'a [[f64; 3]; IMAGE_CODES],
     skin: f64,
     cell_of: &'a [u32],
     cell_start: &'a [u32],
     cell_sorted: &'a [u32],
     sorted_xr: &'a [[f64; 4]],
     stencil_cells: &'a [[u32; 36]],
+    stencil_codes: &'a [[u8; 36]],
     stencil_len: &'a [u8],
 }
 
 impl RowCtx<'_> {
     /// Rows of particles `first..first + BUILD_CHUNK` (capped at `n`):
     /// sorted keys `(j << 8) | code` into `out`, row lengths into `counts`.
+    ///
+    /// Each stencil entry carries the image shift `S` of its cell, so the
+    /// separation is `r_i - r_j - S` without a minimum-image search: the
+    /// image within the cut-off is unique (sides >= 2 r_cut), so it is the
+    /// one [`LeesEdwards::separation`] would pick.
     fn rows(&self, first: usize, n: usize, out: &mut Vec<u64>, counts: &mut Vec<u32>) {
         out.clear();
         counts.clear();
-        let l = self.domain.length();
-        let off = self.domain.offset();
         for i in first..(first + BUILD_CHUNK).min(n) {
             let ci = self.cell_of[i] as usize;
-            let stencil = &self.stencil_cells[ci][..self.stencil_len[ci] as usize];
+            let len = self.stencil_len[ci] as usize;
+            let cells = &self.stencil_cells[ci][..len];
+            let codes = &self.stencil_codes[ci][..len];
             let start = out.len();
             let a = self.xr[i];
-            let ri = [a[0], a[1], a[2]];
-            for &c in stencil {
-                let (s, e) = (
+            for (&c, &code) in cells.iter().zip(codes) {
+                let (mut s, e) = (
                     self.cell_start[c as usize] as usize,
                     self.cell_start[c as usize + 1] as usize,
                 );
-                for (&j, b) in self.cell_sorted[s..e].iter().zip(&self.sorted_xr[s..e]) {
-                    if (j as usize) <= i {
+                if self.sorted {
+                    // Cell order: lower cells hold only j < i.
+                    if (c as usize) < ci {
                         continue;
                     }
-                    let rj = [b[0], b[1], b[2]];
-                    let (d, k) = self.domain.separation(&ri, &rj);
-                    let reach = a[3] + b[3] + self.skin;
-                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
-                        let m = ((ri[0] - rj[0] - k * off - d[0]) / l[0]).round();
-                        let nz = ((ri[2] - rj[2] - d[2]) / l[2]).round();
-                        let code = ImageCode {
-                            k: k as i8,
-                            m: m as i8,
-                            n: nz as i8,
+                    if c as usize == ci {
+                        s = i + 1;
+                    }
+                }
+                let sh = &self.shifts[code as usize % IMAGE_CODES];
+                let o = [a[0] - sh[0], a[1] - sh[1], a[2] - sh[2]];
+                let ra = a[3] + self.skin;
+                let near = |b: &[f64; 4]| {
+                    let d = [o[0] - b[0], o[1] - b[1], o[2] - b[2]];
+                    let reach = ra + b[3];
+                    d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
+                };
+                if self.sorted {
+                    // Cell order: particle k of the cell list is k itself.
+                    for (b, j) in self.sorted_xr[s..e.max(s)].iter().zip(s as u64..) {
+                        if near(b) {
+                            out.push((j << 8) | code as u64);
                         }
-                        .pack();
-                        out.push(((j as u64) << 8) | code as u64);
+                    }
+                } else {
+                    for (&j, b) in self.cell_sorted[s..e].iter().zip(&self.sorted_xr[s..e]) {
+                        if (j as usize) > i && near(b) {
+                            out.push(((j as u64) << 8) | code as u64);
+                        }
                     }
                 }
             }
@@ -623,6 +732,23 @@ mod tests {
                     seen[p as usize] += 1;
                 }
                 assert!(seen.iter().all(|&s| s == 1));
+                // The same in cell order (the engine's spatial sorting),
+                // where whole cells of lower index are skipped.
+                let xr: Vec<[f64; 4]> = pos
+                    .iter()
+                    .zip(&rad)
+                    .map(|(p, r)| [p[0], p[1], p[2], *r])
+                    .collect();
+                let order = nl.cell_order(&xr).to_vec();
+                let sp: Vec<[f64; 3]> = order.iter().map(|&i| pos[i as usize]).collect();
+                let sr: Vec<f64> = order.iter().map(|&i| rad[i as usize]).collect();
+                nl.rebuild(&le, &sp, &sr, 0);
+                assert!(nl
+                    .cell_sorted
+                    .iter()
+                    .enumerate()
+                    .all(|(k, &i)| k == i as usize));
+                assert_eq!(nl.pairs(), &brute(&le, &sp, &sr, 0.1)[..], "sorted, t {t}");
             }
         }
     }

@@ -36,6 +36,8 @@ pub fn sweep(
         Ok(Ok(outcome)) => Ok(outcome.results_json.display().to_string()),
         Ok(Err(CliError::Usage(m))) => Err(PyErr::from_type(classes.parameter.bind(py).clone(), m)),
         Ok(Err(CliError::Failed(m))) => Err(PyErr::from_type(classes.base.bind(py).clone(), m)),
+        // Only the CLI installs the signal handler; kept for completeness.
+        Ok(Err(CliError::Interrupted(m))) => Err(pyo3::exceptions::PyKeyboardInterrupt::new_err(m)),
         Err(_) => Err(internal_error("a panic in the sweep")),
     }
 }
