@@ -592,7 +592,7 @@ fn sigterm_and_sigint_save_the_measurements_and_exit_130() {
     for signal in ["-TERM", "-INT"] {
         let case = fixtures("good").join("linear-small.toml");
         let out = scratch(&format!("signal{signal}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_granflow"))
+        let child = Command::new(env!("CARGO_BIN_EXE_granflow"))
             .args([
                 "run",
                 case.to_str().unwrap(),
