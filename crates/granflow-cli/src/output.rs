@@ -106,32 +106,9 @@ pub struct RunInfo<'a> {
     pub stress_scale: f64,
 }
 
-/// A real-valued series: its name and how to take it from a sample.
-type RealColumn = (&'static str, fn(&Sample, f64) -> f64);
-
-/// The real-valued series of group `series`, in file order; the function
-/// gets the sample and the stress scale `1 / (rho D^2 gdot^2)`.
-const REAL_COLUMNS: &[RealColumn] = &[
-    ("time", |s, _| s.time),
-    ("strain", |s, _| s.strain),
-    ("tau_xx", |s, k| (s.kinetic.xx + s.contact.xx) * k),
-    ("tau_yy", |s, k| (s.kinetic.yy + s.contact.yy) * k),
-    ("tau_zz", |s, k| (s.kinetic.zz + s.contact.zz) * k),
-    ("tau_xy", |s, k| (s.kinetic.xy + s.contact.xy) * k),
-    ("tau_xx_kinetic", |s, k| s.kinetic.xx * k),
-    ("tau_yy_kinetic", |s, k| s.kinetic.yy * k),
-    ("tau_zz_kinetic", |s, k| s.kinetic.zz * k),
-    ("tau_xy_kinetic", |s, k| s.kinetic.xy * k),
-    ("tau_xx_contact", |s, k| s.contact.xx * k),
-    ("tau_yy_contact", |s, k| s.contact.yy * k),
-    ("tau_zz_contact", |s, k| s.contact.zz * k),
-    ("tau_xy_contact", |s, k| s.contact.xy * k),
-    ("contacts", |s, _| s.contacts),
-    ("coordination", |s, _| s.coordination),
-    ("mean_overlap_over_d", |s, _| s.mean_overlap_over_d),
-    ("max_overlap_over_d", |s, _| s.max_overlap_over_d),
-    ("fluctuation_energy", |s, _| s.fluctuation_energy),
-];
+/// The real-valued series of group `series`, in file order (one definition
+/// for the file and for Python's `Simulation.series()`).
+use granflow_core::measure::SERIES_COLUMNS as REAL_COLUMNS;
 
 /// An integer series: its name and how to take it from a sample.
 type IntColumn = (&'static str, fn(&Sample) -> u64);

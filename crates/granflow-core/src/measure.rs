@@ -116,6 +116,36 @@ pub struct Sample {
     pub ended_contact_steps: u64,
 }
 
+/// One real-valued column of the measured time series: its name (the
+/// dataset name in `run.h5`, the key of Python's `Simulation.series()`) and
+/// how to take it from a sample, given the stress scale
+/// `k = 1 / (rho D^2 gdot^2)` that makes stresses dimensionless.
+pub type SeriesColumn = (&'static str, fn(&Sample, f64) -> f64);
+
+/// The real-valued columns of the time series, in output order (the step
+/// number is the one integer column besides them).
+pub const SERIES_COLUMNS: &[SeriesColumn] = &[
+    ("time", |s, _| s.time),
+    ("strain", |s, _| s.strain),
+    ("tau_xx", |s, k| (s.kinetic.xx + s.contact.xx) * k),
+    ("tau_yy", |s, k| (s.kinetic.yy + s.contact.yy) * k),
+    ("tau_zz", |s, k| (s.kinetic.zz + s.contact.zz) * k),
+    ("tau_xy", |s, k| (s.kinetic.xy + s.contact.xy) * k),
+    ("tau_xx_kinetic", |s, k| s.kinetic.xx * k),
+    ("tau_yy_kinetic", |s, k| s.kinetic.yy * k),
+    ("tau_zz_kinetic", |s, k| s.kinetic.zz * k),
+    ("tau_xy_kinetic", |s, k| s.kinetic.xy * k),
+    ("tau_xx_contact", |s, k| s.contact.xx * k),
+    ("tau_yy_contact", |s, k| s.contact.yy * k),
+    ("tau_zz_contact", |s, k| s.contact.zz * k),
+    ("tau_xy_contact", |s, k| s.contact.xy * k),
+    ("contacts", |s, _| s.contacts),
+    ("coordination", |s, _| s.coordination),
+    ("mean_overlap_over_d", |s, _| s.mean_overlap_over_d),
+    ("max_overlap_over_d", |s, _| s.max_overlap_over_d),
+    ("fluctuation_energy", |s, _| s.fluctuation_energy),
+];
+
 /// A mean with its standard error.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Estimate {

@@ -301,8 +301,8 @@ pub const SERIES_KEYS: [&str; 20] = [
     "tau_yy_contact",
     "tau_zz_contact",
     "tau_xy_contact",
-    "coordination",
     "contacts",
+    "coordination",
     "mean_overlap_over_d",
     "max_overlap_over_d",
     "fluctuation_energy",
@@ -311,28 +311,7 @@ pub const SERIES_KEYS: [&str; 20] = [
 impl Series {
     /// The series of `samples` with stress scale `scale` (1/Pa).
     pub fn new(samples: &[Sample], scale: f64) -> Series {
-        type F = fn(&Sample, f64) -> f64;
-        let columns: [(&'static str, F); 19] = [
-            ("time", |s, _| s.time),
-            ("strain", |s, _| s.strain),
-            ("tau_xx", |s, k| (s.kinetic.xx + s.contact.xx) * k),
-            ("tau_yy", |s, k| (s.kinetic.yy + s.contact.yy) * k),
-            ("tau_zz", |s, k| (s.kinetic.zz + s.contact.zz) * k),
-            ("tau_xy", |s, k| (s.kinetic.xy + s.contact.xy) * k),
-            ("tau_xx_kinetic", |s, k| s.kinetic.xx * k),
-            ("tau_yy_kinetic", |s, k| s.kinetic.yy * k),
-            ("tau_zz_kinetic", |s, k| s.kinetic.zz * k),
-            ("tau_xy_kinetic", |s, k| s.kinetic.xy * k),
-            ("tau_xx_contact", |s, k| s.contact.xx * k),
-            ("tau_yy_contact", |s, k| s.contact.yy * k),
-            ("tau_zz_contact", |s, k| s.contact.zz * k),
-            ("tau_xy_contact", |s, k| s.contact.xy * k),
-            ("coordination", |s, _| s.coordination),
-            ("contacts", |s, _| s.contacts),
-            ("mean_overlap_over_d", |s, _| s.mean_overlap_over_d),
-            ("max_overlap_over_d", |s, _| s.max_overlap_over_d),
-            ("fluctuation_energy", |s, _| s.fluctuation_energy),
-        ];
+        let columns = granflow_core::measure::SERIES_COLUMNS;
         Series {
             float: columns
                 .iter()
