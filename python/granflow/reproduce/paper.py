@@ -77,10 +77,15 @@ def write_page(results: str, out: str) -> str:
         "the paper's constant K and C for every pair (Table 1 values).",
         "",
         f"**Coverage: {len(done)} of {len(rows)} cases completed, {len(failed)} stopped.** "
-        "The S = 1e-3 column of the paper's grid is not in this table yet (it costs two "
-        "thirds of the grid); it is run by `configs/ji-shen-2006/sweep.toml` (resumable, "
-        "the cases here are reused). Cost of the cases here: "
-        f"{wall / 3600:.2f} CPU hours, {psteps:.3g} particle-steps.",
+        + (
+            "The S = 1e-3 column of the paper's grid is not in this table yet (it costs two "
+            "thirds of the grid); it is run by `configs/ji-shen-2006/sweep.toml` (resumable, "
+            "the cases here are reused). "
+            if min(rates) > 1.5e-3
+            else ""
+        )
+        + "Cost of the completed cases: "
+        f"{wall / 3600:.2f} CPU hours (one core per case), {psteps:.3g} particle-steps.",
         "",
     ]
     if failed:
@@ -131,7 +136,8 @@ def write_page(results: str, out: str) -> str:
         "For the linear and beta = 1/4 laws this agrees up to S = 10^-1.5 (changes of a few "
         "per cent); at S = 0.1 their stresses have already fallen by 20-40%, so the departure "
         "starts a little below the paper's S = 0.1. The beta = 1/2 law does not follow the "
-        "statement: its tau* falls steadily from the lowest S on (by 10-15% at S = 0.01), "
+        "statement: its tau* falls steadily from the lowest S on (by about 15% per half "
+        "decade of S), "
         "because its restitution falls with the impact velocity (Eq. 5; "
         "docs/ji-shen-2006-collisions.md: from 0.94 at 1e-5 m/s to 0.41 at 10 m/s) and the "
         "impact velocities grow with S. The paper's Table 1 fixes its C at v0 = 0.6 m/s.",
@@ -153,7 +159,7 @@ def write_page(results: str, out: str) -> str:
         "",
         "The slope turns from about 0 to strongly negative between phi = 0.55 and 0.62 for all "
         "three laws, as the paper says (\"such a transition is independent of the contact "
-        "model\"). At phi = 0.62 it is close to -1; at 0.65 it is steeper (-1.2 to -1.6), "
+        "model\"). At phi = 0.62 it is close to -1 (-0.8 to -1.0); at 0.65 it is steeper (-1.3 to -1.6), "
         "between the paper's -1 and the -2 that a rate-independent real stress (the paper's "
         "interpretation) would give.",
         "",
@@ -197,10 +203,11 @@ def write_page(results: str, out: str) -> str:
         "",
         "**5. \"They do differ quantitatively, but are within the same order of magnitude.\"** "
         "The ratios nonlinear/linear below range from about 0.8 to 1.8 for the stresses and "
-        "0.9 to 1.8 for the coordination number: within the same order of magnitude, as stated. "
+        "0.9 to 2.4 for the coordination number: within the same order of magnitude, as stated. "
         "The Hertz laws give 10-80% higher stresses than the linear law in dense, fast flow "
-        "(phi >= 0.6, S >= 10^-1.5), nearly the same at phi <= 0.55 and S <= 10^-2, and up to "
-        "75% higher coordination in slow dilute flow (their contacts last longer, see 4).",
+        "(phi >= 0.6, S >= 10^-1.5), nearly the same at phi <= 0.55 and S <= 10^-2 (beta = 1/4), "
+        "and up to 2.4 times the coordination in slow dilute flow, where their contacts last "
+        "longer (see 4; the Hertz binary contact time grows as the impact velocity falls).",
         "",
         "**6. Fig. 6: \"the bulk friction at low I approaches 0.1 for the mu = 0 case\".**",
         "",
@@ -214,11 +221,14 @@ def write_page(results: str, out: str) -> str:
             f"| {os.path.splitext(os.path.basename(r['base']))[0]} | {r['flow.solid_fraction']} | "
             f"{float(r['flow.shear_rate']):.3g} | {r['inertial_number']:.3g} | {r['bulk_friction']:.3f} |"
         )
+    low = lowest[0]
     L += [
         "",
-        "The friction falls towards low I (0.16 at I = 0.025); whether it levels at 0.1 needs "
-        "the S = 1e-3 column (I near 0.01). Friction rising with I and the separation by shear "
-        "rate (\"shear rate does play a role in addition to I\") are visible.",
+        f"The friction falls towards low I, to {low['bulk_friction']:.2f} at the lowest I of the "
+        f"grid (I = {low['inertial_number']:.3g}) and still falling there: consistent with the "
+        "paper's \"approaches 0.1\", which granflow's grid does not reach. Friction rising with I "
+        "and the separation of the curves by shear rate (\"shear rate does play a role in "
+        "addition to I\") are visible.",
         "",
         "**7. Fig. 7: concentration versus inertial number.**",
         "",
