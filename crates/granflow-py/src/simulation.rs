@@ -283,31 +283,6 @@ pub struct Series {
     pub int: Vec<(&'static str, Vec<i64>)>,
 }
 
-/// Names of the series (the order of `Simulation.series()`; the file may
-/// store its datasets in another order).
-pub const SERIES_KEYS: [&str; 20] = [
-    "step",
-    "time",
-    "strain",
-    "tau_xx",
-    "tau_yy",
-    "tau_zz",
-    "tau_xy",
-    "tau_xx_kinetic",
-    "tau_yy_kinetic",
-    "tau_zz_kinetic",
-    "tau_xy_kinetic",
-    "tau_xx_contact",
-    "tau_yy_contact",
-    "tau_zz_contact",
-    "tau_xy_contact",
-    "contacts",
-    "coordination",
-    "mean_overlap_over_d",
-    "max_overlap_over_d",
-    "fluctuation_energy",
-];
-
 impl Series {
     /// The series of `samples` with stress scale `scale` (1/Pa).
     pub fn new(samples: &[Sample], scale: f64) -> Series {
@@ -659,15 +634,12 @@ impl Simulation {
     fn series<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = Series::new(self.live()?.samples(), self.stress_scale());
         let d = PyDict::new(py);
-        let (mut floats, mut ints) = (s.float.into_iter(), s.int.into_iter());
-        for key in SERIES_KEYS {
-            if key == "step" {
-                if let Some((name, v)) = ints.next() {
-                    d.set_item(name, v.into_pyarray(py))?;
-                }
-            } else if let Some((name, v)) = floats.next() {
-                d.set_item(name, v.into_pyarray(py))?;
-            }
+        // `step` first, then the core's columns in their order.
+        for (name, v) in s.int {
+            d.set_item(name, v.into_pyarray(py))?;
+        }
+        for (name, v) in s.float {
+            d.set_item(name, v.into_pyarray(py))?;
         }
         Ok(d)
     }
@@ -749,7 +721,10 @@ seed = 3
         let mut sim = tiny();
         sim.step(20).unwrap();
         let s = Series::new(sim.samples(), 2.0);
-        assert_eq!(s.float.len() + s.int.len(), SERIES_KEYS.len());
+        assert_eq!(
+            s.float.len() + s.int.len(),
+            1 + granflow_core::measure::SERIES_COLUMNS.len()
+        );
         let get = |k: &str| &s.float.iter().find(|(n, _)| *n == k).unwrap().1;
         let n = sim.samples().len();
         assert!(n > 0);
