@@ -92,6 +92,7 @@ pub const KNOWN_KEYS: &[&str] = &[
     "run.seed",
     "run.sample_strain",
     "run.target_relative_error",
+    "run.max_overlap_over_radius",
     "output.snapshots",
     "output.contact_durations",
 ];
@@ -488,6 +489,15 @@ fn validate(f: &CaseFile) -> Result<(), Invalid> {
                 "run.target_relative_error",
                 t,
                 "a relative standard error in (0, 1), e.g. 0.01",
+            ));
+        }
+    }
+    if let Some(x) = f.run.max_overlap_over_radius {
+        if !(x.is_finite() && x > 0.0 && x <= 1.0) {
+            return Err(bad(
+                "run.max_overlap_over_radius",
+                x,
+                "a fraction of the smaller radius in (0, 1] (default 0.5)",
             ));
         }
     }

@@ -145,6 +145,9 @@ pub struct Run {
     /// tau_yy over the steady window are both at most this (e.g. 0.01);
     /// `strain` is then the maximum. Checked every `STOP_CHECK_STRAIN`.
     pub target_relative_error: Option<f64>,
+    /// Stop with an error when an overlap exceeds this fraction of the
+    /// smaller radius, in (0, 1] (default 0.5).
+    pub max_overlap_over_radius: Option<f64>,
 }
 
 /// `run.dt`: seconds, or a fraction of a binary contact time.

@@ -70,6 +70,10 @@ impl Case {
             seed: f.run.seed,
             sample_interval: 1,
             track_contact_durations: f.output.contact_durations.unwrap_or(true),
+            max_overlap_over_radius: f
+                .run
+                .max_overlap_over_radius
+                .unwrap_or(granflow_core::engine::MAX_OVERLAP_OVER_RADIUS),
             ..SimulationSpec::paper(resolved.law)
         };
         let run = spec.validate().map_err(|e| {

@@ -41,7 +41,8 @@
 //!
 //! # Safety checks
 //! A non-finite position or velocity, or an overlap above
-//! [`MAX_OVERLAP_OVER_RADIUS`] of the smaller radius, stops the run with
+//! [`SimulationSpec::max_overlap_over_radius`] (default
+//! [`MAX_OVERLAP_OVER_RADIUS`]) of the smaller radius, stops the run with
 //! [`Error::NoConvergence`] naming the step, strain, particles and overlap.
 //! Both checks are per chunk on the common path (a sum of the drifted
 //! coordinates must stay finite; the chunk's largest overlap must stay below
@@ -81,7 +82,8 @@ const IMAGE_TABLE: usize = 64;
 pub const PARTICLE_CHUNK: usize = 128;
 /// Pairs per parallel chunk.
 pub const PAIR_CHUNK: usize = 512;
-/// A run stops when an overlap exceeds this fraction of the smaller radius.
+/// Default of [`SimulationSpec::max_overlap_over_radius`]: a run stops when
+/// an overlap exceeds this fraction of the smaller radius.
 pub const MAX_OVERLAP_OVER_RADIUS: f64 = 0.5;
 /// Overlap (fraction of D) at which the stability limit of `dt` is evaluated.
 pub const STABILITY_OVERLAP_OVER_D: f64 = 0.1;
@@ -157,6 +159,11 @@ pub struct SimulationSpec {
     pub fluctuation: f64,
     /// Packing generator settings.
     pub packing: PackingOptions,
+    /// Safety limit: the run stops when an overlap exceeds this fraction of
+    /// the smaller radius, in (0, 1] (default [`MAX_OVERLAP_OVER_RADIUS`]).
+    /// Soft contacts at high shear rates (the paper's S = 10^-0.5 with the
+    /// linear law) reach overlaps above R/2; raising the limit accepts them.
+    pub max_overlap_over_radius: f64,
 }
 
 impl SimulationSpec {
@@ -185,6 +192,7 @@ impl SimulationSpec {
             skin: 0.2,
             fluctuation: 0.1,
             packing: PackingOptions::default(),
+            max_overlap_over_radius: MAX_OVERLAP_OVER_RADIUS,
         }
     }
 
@@ -215,6 +223,14 @@ impl SimulationSpec {
             ));
         }
         non_negative("fluctuation", self.fluctuation)?;
+        let x_lim = self.max_overlap_over_radius;
+        if !(x_lim.is_finite() && x_lim > 0.0 && x_lim <= 1.0) {
+            return Err(Error::invalid(
+                "max_overlap_over_radius",
+                x_lim,
+                "a fraction of the smaller radius in (0, 1]",
+            ));
+        }
         if !(self.packing.overlap_tolerance.is_finite() && self.packing.overlap_tolerance > 0.0) {
             return Err(Error::invalid(
                 "packing.overlap_tolerance",
@@ -588,8 +604,11 @@ struct PairCtx<'a, L> {
     row_start: &'a [u32],
     step: u64,
     /// Smallest radius (m): a chunk whose largest overlap stays below
-    /// `MAX_OVERLAP_OVER_RADIUS r_min` needs no per-pair safety check.
+    /// `max_overlap r_min` needs no per-pair safety check.
     r_min: f64,
+    /// Overlap limit over the smaller radius (the spec's
+    /// `max_overlap_over_radius`).
+    max_overlap: f64,
     /// Store each pair force in `f_pair`. Always with several threads (the
     /// gather reads them); on one thread only on the last evaluation of a
     /// call (for [`Simulation::contacts`]), which halves the memory traffic
@@ -717,14 +736,14 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
         // Every pair within reach is touching.
         xmax = st.overlap_max;
     }
-    if xmax > MAX_OVERLAP_OVER_RADIUS * ctx.r_min {
+    if xmax > ctx.max_overlap * ctx.r_min {
         (st.worst, st.worst_pair) = worst_overlap(ctx, all_rows);
     }
     st
 }
 
 /// The largest overlap over the smaller radius among the pairs of `rows`
-/// and its pair index, if above [`MAX_OVERLAP_OVER_RADIUS`] (else 0): the
+/// and its pair index, if above the overlap limit (else 0): the
 /// slow path of the safety check, taken only when a chunk's largest overlap
 /// exceeds the limit for the smallest radius.
 fn worst_overlap<L>(ctx: &PairCtx<'_, L>, rows: std::ops::Range<usize>) -> (f64, usize) {
@@ -740,7 +759,7 @@ fn worst_overlap<L>(ctx: &PairCtx<'_, L>, rows: std::ops::Range<usize>) -> (f64,
             let reach = a[3] + b[3];
             if r2 < reach * reach {
                 let ratio = (reach - r2.sqrt()) / a[3].min(b[3]);
-                if ratio > MAX_OVERLAP_OVER_RADIUS && ratio > worst {
+                if ratio > ctx.max_overlap && ratio > worst {
                     (worst, at) = (ratio, p);
                 }
             }
@@ -1158,6 +1177,7 @@ impl Simulation {
             row_start: &self.nl.row_start,
             step: self.step,
             r_min: self.r_min,
+            max_overlap: self.spec.max_overlap_over_radius,
             store,
         };
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
@@ -1202,7 +1222,8 @@ impl Simulation {
                 worst.worst_pair = s.worst_pair;
             }
         }
-        if worst.worst > MAX_OVERLAP_OVER_RADIUS {
+        let limit = self.spec.max_overlap_over_radius;
+        if worst.worst > limit {
             self.publish();
             let [i, j] = self.nl.pair[worst.worst_pair];
             let (i, j) = (
@@ -1216,7 +1237,7 @@ impl Simulation {
             let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             let x = self.particles.radius[i] + self.particles.radius[j] - dist;
             return Err(Error::NoConvergence(format!(
-                "step {} (strain {:.4}): particles {i} and {j} overlap by {x:.3e} m, {:.3} of the smaller radius (limit {MAX_OVERLAP_OVER_RADIUS}); the contacts are too soft for this state or dt = {:.3e} s is too large: try a smaller dt (e.g. a larger contact_time_fraction), a stiffer law or a lower shear rate",
+                "step {} (strain {:.4}): particles {i} and {j} overlap by {x:.3e} m, {:.3} of the smaller radius (limit {limit}, run.max_overlap_over_radius); the contacts are too soft for this state or dt = {:.3e} s is too large: try a smaller dt (e.g. a larger contact_time_fraction), a stiffer law, a lower shear rate, or accept larger overlaps with a higher run.max_overlap_over_radius (at most 1)",
                 self.step,
                 self.strain(),
                 worst.worst,

@@ -139,3 +139,50 @@ fn fastest_densest_point_stops_with_a_diagnostic_or_runs_finite() {
         }
     }
 }
+
+#[test]
+fn overlap_limit_is_a_setting_and_only_stops_runs() {
+    // The linear law at phi = 0.65, S = 10^-0.5 (a point of the paper's
+    // grid) exceeds the default limit of R/2; with the limit raised to R it
+    // runs to the end, and the overlaps it reports stay below R.
+    let base = || {
+        let mut sp = spec(linear(), 8.0, 0.65, 10f64.powf(-0.5), 10.0);
+        sp.sample_interval = 1;
+        sp
+    };
+    let mut strict = Simulation::new(base()).unwrap();
+    match strict.run() {
+        Err(Error::NoConvergence(msg)) => {
+            assert!(
+                msg.contains("limit 0.5, run.max_overlap_over_radius"),
+                "{msg}"
+            );
+        }
+        r => panic!("expected the overlap diagnostic, got {r:?}"),
+    }
+    let failed_at = strict.steps();
+    let mut sp = base();
+    sp.max_overlap_over_radius = 1.0;
+    let mut relaxed = Simulation::new(sp).unwrap();
+    relaxed.run().unwrap();
+    finite_summary(&relaxed);
+    let s = relaxed.summary();
+    println!(
+        "strict limit stopped at step {failed_at}; limit 1: max overlap/D {:.3}",
+        s.max_overlap_over_d.mean
+    );
+    assert!(s.max_overlap_over_d.mean < 0.5, "{s:?}");
+    // Up to the failure the two runs are the same run.
+    assert_eq!(
+        strict.samples()[..10],
+        relaxed.samples()[..10],
+        "the limit must not change the dynamics"
+    );
+    // Out of range: named.
+    let mut bad = base();
+    bad.max_overlap_over_radius = 1.5;
+    match bad.validate().unwrap_err() {
+        Error::InvalidParameter { name, .. } => assert_eq!(name, "max_overlap_over_radius"),
+        e => panic!("{e}"),
+    }
+}
