@@ -55,7 +55,7 @@ pub fn from_core(e: Error) -> CliError {
             name.replace('_', "-"),
             allowed.replace("mass_eff", "--mass-eff")
         )),
-        Error::Unreachable(_) => CliError::Usage(e.to_string()),
+        Error::Unreachable(_) | Error::BadCheckpoint(_) => CliError::Usage(e.to_string()),
         Error::NoConvergence(_) | Error::NotSupported(_) => CliError::Failed(e.to_string()),
     }
 }

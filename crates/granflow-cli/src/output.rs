@@ -32,6 +32,8 @@ pub struct Paths {
     pub summary: PathBuf,
     /// `DIR/run.h5`.
     pub hdf5: PathBuf,
+    /// `DIR/checkpoint.gfck`: the newest checkpoint of an unfinished run.
+    pub checkpoint: PathBuf,
 }
 
 impl Paths {
@@ -40,6 +42,7 @@ impl Paths {
         Paths {
             summary: dir.join("summary.json"),
             hdf5: dir.join("run.h5"),
+            checkpoint: dir.join("checkpoint.gfck"),
         }
     }
 
@@ -225,6 +228,16 @@ impl Hdf5Writer {
 
     /// Write the current particle state as the next snapshot group.
     pub fn snapshot(&mut self, sim: &Simulation) -> Result<(), CliError> {
+        self.write_snapshot(&Snapshot::of(sim))
+    }
+
+    /// Number of snapshot groups written.
+    pub fn snapshots(&self) -> usize {
+        self.n_snapshots
+    }
+
+    /// Write `snap` as the next snapshot group (`snapshots/NNNN`) and flush.
+    pub fn write_snapshot(&mut self, snap: &Snapshot) -> Result<(), CliError> {
         let fail = self.fail();
         let g = self
             .snapshots
@@ -233,12 +246,12 @@ impl Hdf5Writer {
         g.new_attr::<u64>()
             .shape(())
             .create("step")
-            .and_then(|a| a.write_scalar(&sim.steps()))
+            .and_then(|a| a.write_scalar(&snap.step))
             .map_err(&fail)?;
         for (name, value) in [
-            ("time", sim.time()),
-            ("strain", sim.strain()),
-            ("offset", sim.domain().offset()),
+            ("time", snap.time),
+            ("strain", snap.strain),
+            ("offset", snap.offset),
         ] {
             g.new_attr::<f64>()
                 .shape(())
@@ -246,22 +259,18 @@ impl Hdf5Writer {
                 .and_then(|a| a.write_scalar(&value))
                 .map_err(&fail)?;
         }
-        let n = sim.n_particles();
-        for (name, data) in [
-            ("position", sim.positions()),
-            ("velocity", sim.velocities()),
-        ] {
-            let flat: Vec<f64> = data.iter().flatten().copied().collect();
+        let n = snap.radius.len();
+        for (name, data) in [("position", &snap.position), ("velocity", &snap.velocity)] {
             g.new_dataset::<f64>()
                 .shape([n, 3])
                 .create(name)
-                .and_then(|d| d.write_raw(&flat))
+                .and_then(|d| d.write_raw(data))
                 .map_err(&fail)?;
         }
         g.new_dataset::<f64>()
             .shape([n])
             .create("radius")
-            .and_then(|d| d.write_raw(sim.radii()))
+            .and_then(|d| d.write_raw(&snap.radius))
             .map_err(&fail)?;
         self.file.flush().map_err(&fail)?;
         self.n_snapshots += 1;
@@ -287,6 +296,96 @@ impl Hdf5Writer {
         file.close().map_err(|e| io_failed(&tmp, e))?;
         std::fs::rename(&tmp, &path).map_err(|e| io_failed(&path, e))
     }
+}
+
+/// One particle snapshot: the state at a step, positions and velocities
+/// flattened row-major (`[x0, y0, z0, x1, ...]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Step.
+    pub step: u64,
+    /// Time (s).
+    pub time: f64,
+    /// Strain.
+    pub strain: f64,
+    /// Lees–Edwards offset (m).
+    pub offset: f64,
+    /// Positions (m), 3 per particle.
+    pub position: Vec<f64>,
+    /// Velocities (m/s), 3 per particle.
+    pub velocity: Vec<f64>,
+    /// Radii (m).
+    pub radius: Vec<f64>,
+}
+
+impl Snapshot {
+    /// The current state of `sim`.
+    pub fn of(sim: &Simulation) -> Self {
+        Snapshot {
+            step: sim.steps(),
+            time: sim.time(),
+            strain: sim.strain(),
+            offset: sim.domain().offset(),
+            position: sim.positions().iter().flatten().copied().collect(),
+            velocity: sim.velocities().iter().flatten().copied().collect(),
+            radius: sim.radii().to_vec(),
+        }
+    }
+}
+
+/// The snapshots of the run file `path` taken at or before step `max_step`,
+/// in file order (for a resumed run, which rewrites the file).
+pub fn read_snapshots(path: &Path, max_step: u64) -> hdf5::Result<Vec<Snapshot>> {
+    let file = hdf5::File::open(path)?;
+    let group = file.group("snapshots")?;
+    let mut names = group.member_names()?;
+    names.sort();
+    let mut out = Vec::new();
+    for name in names {
+        let g = group.group(&name)?;
+        let step: u64 = g.attr("step")?.read_scalar()?;
+        if step > max_step {
+            continue;
+        }
+        let real = |n: &str| -> hdf5::Result<f64> { g.attr(n)?.read_scalar() };
+        out.push(Snapshot {
+            step,
+            time: real("time")?,
+            strain: real("strain")?,
+            offset: real("offset")?,
+            position: g.dataset("position")?.read_raw()?,
+            velocity: g.dataset("velocity")?.read_raw()?,
+            radius: g.dataset("radius")?.read_raw()?,
+        });
+    }
+    Ok(out)
+}
+
+/// The root attribute `case_toml` of the run file `path`.
+pub fn read_case_toml(path: &Path) -> hdf5::Result<String> {
+    let file = hdf5::File::open(path)?;
+    let v: VarLenUnicode = file.attr("case_toml")?.read_scalar()?;
+    Ok(v.as_str().to_string())
+}
+
+/// Write checkpoint `bytes` to `path` so that `path` always holds a whole
+/// checkpoint: through `path.partial`, synced to disk, then renamed (and
+/// the directory synced, so the rename survives a crash).
+pub fn write_checkpoint(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
+    use std::io::Write;
+    let tmp = Paths::partial(path);
+    let mut f = std::fs::File::create(&tmp).map_err(|e| io_failed(&tmp, e))?;
+    f.write_all(bytes).map_err(|e| io_failed(&tmp, e))?;
+    f.sync_all().map_err(|e| io_failed(&tmp, e))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| io_failed(path, e))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Ok(d) = std::fs::File::open(dir) {
+            // Not supported on every file system; the rename itself is atomic.
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
 }
 
 /// A scalar variable-length UTF-8 string attribute.

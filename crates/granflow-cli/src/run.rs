@@ -10,9 +10,17 @@
 //! renames the results to `run.h5` and `summary.json` at the end. A numerical
 //! blow-up keeps what was measured: both files are written with
 //! `"status": "failed"` and the error, and the exit status is 1.
+//!
+//! The full state is saved to `checkpoint.gfck` every `--checkpoint-every`
+//! seconds of wall time and on SIGINT/SIGTERM; `--resume` continues from it
+//! (after a hard kill too) to a result identical to the bit to an
+//! uninterrupted run.
 
 use crate::error::CliError;
-use crate::output::{Hdf5Writer, Paths, RunInfo, SummaryJson, GRANFLOW_VERSION};
+use crate::output::{
+    read_case_toml, read_snapshots, write_checkpoint, Hdf5Writer, Paths, RunInfo, Snapshot,
+    SummaryJson, GRANFLOW_VERSION,
+};
 use crate::progress::{format_duration, ProgressBar};
 use clap::Args;
 use granflow_config::{core_invalid, key_position, load_case_file, Case, CaseError};
@@ -25,6 +33,8 @@ use std::time::{Duration, Instant};
 
 /// Longest wall time between two flushes of the HDF5 series.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(2);
+/// Default wall time between two checkpoints (`--checkpoint-every`), s.
+pub const DEFAULT_CHECKPOINT_SECONDS: f64 = 300.0;
 /// Default number of particle snapshots (`output.snapshots`).
 pub const DEFAULT_SNAPSHOTS: u32 = 5;
 /// Strain between checks of `run.target_relative_error`.
@@ -59,6 +69,13 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Continue from the checkpoint in the output directory (DIR/checkpoint.gfck);
+    /// the result is bit-identical to an uninterrupted run. Without one, start afresh.
+    #[arg(long)]
+    resume: bool,
+    /// Wall time in seconds between checkpoints (0: only on SIGINT/SIGTERM).
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_CHECKPOINT_SECONDS)]
+    checkpoint_every: f64,
 }
 
 /// A core error raised while building the simulation, as a case-file message
@@ -155,12 +172,9 @@ impl PreparedCase {
 
     /// Time steps to the target strain (as `run_to_strain` counts them).
     pub fn steps(&self) -> u64 {
-        let per_step = self.parameters.shear_rate_per_s * self.parameters.dt;
-        if per_step > 0.0 {
-            (self.spec.strain / per_step).ceil() as u64
-        } else {
-            0
-        }
+        self.parameters
+            .steps_to_strain(self.spec.strain)
+            .unwrap_or(0)
     }
 
     /// Estimated cost: particles times time steps.
@@ -194,6 +208,7 @@ pub fn run(args: &RunArgs) -> Result<(), CliError> {
     let prepared =
         PreparedCase::load(&args.case, &args.set).map_err(|e| CliError::Usage(e.to_string()))?;
     let threads = thread_count(args.threads, "--threads")?;
+    let checkpointing = Checkpointing::from_seconds(args.checkpoint_every, args.resume)?;
     let out = args
         .out
         .clone()
@@ -207,7 +222,7 @@ pub fn run(args: &RunArgs) -> Result<(), CliError> {
         progress: !args.quiet,
         summary: true,
     };
-    pool.install(|| run_case(&prepared.case, prepared.spec, &out, report))
+    pool.install(|| run_case(&prepared.case, prepared.spec, &out, report, checkpointing))
 }
 
 /// Strains of the snapshots: `n` evenly spaced in [0, target], both ends
@@ -220,22 +235,185 @@ fn snapshot_strains(n: u32, target: f64) -> Vec<f64> {
     }
 }
 
-/// Build, run and write one case into the existing directory `out`, on the
-/// current rayon pool (install one to choose the thread count): writes
-/// `summary.json` and `run.h5` through `.partial` files. A numerical failure
-/// still writes both (status `failed`) and returns [`CliError::Failed`].
+/// How [`run_case`] saves and resumes its state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Checkpointing {
+    /// Wall time between two periodic checkpoints (None: only on SIGINT or
+    /// SIGTERM).
+    pub every: Option<Duration>,
+    /// Continue from the checkpoint in the output directory, if there is one.
+    pub resume: bool,
+}
+
+impl Checkpointing {
+    /// The `--checkpoint-every SECONDS` value: > 0, or 0 for no periodic
+    /// checkpoints.
+    pub fn from_seconds(seconds: f64, resume: bool) -> Result<Self, CliError> {
+        if !(seconds.is_finite() && seconds >= 0.0) {
+            return Err(CliError::Usage(format!(
+                "invalid value {seconds} for --checkpoint-every: expected a wall time in seconds >= 0 (0: only on SIGINT/SIGTERM)"
+            )));
+        }
+        Ok(Checkpointing {
+            every: (seconds > 0.0).then(|| Duration::from_secs_f64(seconds)),
+            resume,
+        })
+    }
+}
+
+/// What a run directory holds when `--resume` looks at it.
+enum Start {
+    /// A simulation restored from the checkpoint, with the snapshots that
+    /// the old run file holds up to its step.
+    Resumed(Simulation, Vec<Snapshot>),
+    /// Nothing to continue: a new simulation.
+    Fresh(Simulation),
+}
+
+/// Restore the run in `paths` (`--resume`), or build a new one; `Ok(None)`
+/// when `paths` already holds a completed run of this case.
+fn start(
+    case: &Case,
+    spec: SimulationSpec,
+    paths: &Paths,
+    checkpointing: Checkpointing,
+    report: Report,
+) -> Result<Option<Start>, CliError> {
+    let ckpt = &paths.checkpoint;
+    if !checkpointing.resume {
+        remove_if_present(ckpt)?;
+        return Simulation::new(spec)
+            .map(|s| Some(Start::Fresh(s)))
+            .map_err(|e| from_core(case, e));
+    }
+    match std::fs::read(ckpt) {
+        Ok(bytes) => {
+            let sim = Simulation::resume(spec, &bytes).map_err(|e| match e {
+                CoreError::BadCheckpoint(m) => {
+                    CliError::Usage(format!("cannot resume from {}: {m}", ckpt.display()))
+                }
+                e => from_core(case, e),
+            })?;
+            // Snapshots up to the checkpoint, from the unfinished file (or
+            // the closed one of an interrupted run).
+            let partial = Paths::partial(&paths.hdf5);
+            let old = if partial.exists() {
+                partial
+            } else {
+                paths.hdf5.clone()
+            };
+            let snaps = match read_snapshots(&old, sim.steps()) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!(
+                        "warning: cannot read the snapshots of {} ({e}); the resumed run.h5 lacks the snapshots before step {}",
+                        old.display(),
+                        sim.steps()
+                    );
+                    Vec::new()
+                }
+            };
+            if report.summary {
+                eprintln!(
+                    "resuming from {} at step {} (strain {:.4})",
+                    ckpt.display(),
+                    sim.steps(),
+                    sim.strain()
+                );
+            }
+            Ok(Some(Start::Resumed(sim, snaps)))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if completed_run_of(case, paths)? {
+                if report.summary {
+                    eprintln!(
+                        "nothing to resume: {} holds a completed run of this case",
+                        paths.summary.display()
+                    );
+                }
+                return Ok(None);
+            }
+            if report.summary {
+                eprintln!(
+                    "no checkpoint {} yet: starting from the beginning",
+                    ckpt.display()
+                );
+            }
+            Simulation::new(spec)
+                .map(|s| Some(Start::Fresh(s)))
+                .map_err(|e| from_core(case, e))
+        }
+        Err(e) => Err(CliError::Usage(format!(
+            "cannot read {}: {e}",
+            ckpt.display()
+        ))),
+    }
+}
+
+/// True when `paths` holds a completed run of `case` (`summary.json` says
+/// `completed`, `run.h5` stores the same effective case); an error when it
+/// holds a completed run of another case.
+fn completed_run_of(case: &Case, paths: &Paths) -> Result<bool, CliError> {
+    let Ok(text) = std::fs::read_to_string(&paths.summary) else {
+        return Ok(false);
+    };
+    let completed = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| v.get("status").and_then(|s| s.as_str()).map(String::from))
+        .is_some_and(|s| s == "completed");
+    if !completed {
+        return Ok(false);
+    }
+    match read_case_toml(&paths.hdf5) {
+        Ok(stored) if stored == case.text => Ok(true),
+        _ => Err(CliError::Usage(format!(
+            "{} holds a completed run of another case; choose another --out, or run without --resume to replace it",
+            paths.summary.display()
+        ))),
+    }
+}
+
+fn remove_if_present(path: &Path) -> Result<(), CliError> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(CliError::Failed(format!(
+            "cannot remove {}: {e}",
+            path.display()
+        ))),
+    }
+}
+
+/// Build (or, with `checkpointing.resume`, restore), run and write one case
+/// into the existing directory `out`, on the current rayon pool (install one
+/// to choose the thread count): writes `summary.json` and `run.h5` through
+/// `.partial` files, and `checkpoint.gfck` every `checkpointing.every` of
+/// wall time and on SIGINT/SIGTERM (removed when the run completes). A
+/// numerical failure still writes both result files (status `failed`) and
+/// returns [`CliError::Failed`].
+///
+/// The run is a fixed sequence of steps whatever the wall clock does:
+/// snapshots at the steps of their strains, `run.target_relative_error`
+/// checked at the steps of whole strains, checkpoints taken between steps
+/// after those events. A resumed run therefore repeats the uninterrupted
+/// one to the bit (only the summary's cost fields differ).
 pub fn run_case(
     case: &Case,
     spec: SimulationSpec,
     out: &Path,
     report: Report,
+    checkpointing: Checkpointing,
 ) -> Result<(), CliError> {
     let target = spec.strain;
-    let mut sim = Simulation::new(spec).map_err(|e| from_core(case, e))?;
+    let paths = Paths::new(out);
+    let (mut sim, recovered) = match start(case, spec, &paths, checkpointing, report)? {
+        None => return Ok(()),
+        Some(Start::Fresh(sim)) => (sim, None),
+        Some(Start::Resumed(sim, snaps)) => (sim, Some(snaps)),
+    };
     let run = *sim.parameters();
     let d = run.mean_diameter;
     let gdot = run.shear_rate_per_s;
-    let paths = Paths::new(out);
     let mut h5 = Hdf5Writer::create(
         &paths.hdf5,
         RunInfo {
@@ -245,61 +423,110 @@ pub fn run_case(
             stress_scale: 1.0 / (case.file.particles.density * d * d * gdot * gdot),
         },
     )?;
-    // The same step count as `run_to_strain` computes for a strain.
-    let strain_per_step = gdot * run.dt;
-    let steps_for = |s: f64| (s / strain_per_step).ceil() as u64;
-    let snapshots = snapshot_strains(
+    // Fails (naming the shear rate) without shear; every smaller strain
+    // then has a step count too.
+    let target_steps = sim
+        .steps_to_strain(target)
+        .map_err(|e| from_core(case, e))?;
+    let steps_for = |s: f64| run.steps_to_strain(s).unwrap_or(target_steps);
+    let snapshot_steps: Vec<u64> = snapshot_strains(
         case.file.output.snapshots.unwrap_or(DEFAULT_SNAPSHOTS),
         target,
-    );
+    )
+    .into_iter()
+    .map(steps_for)
+    .collect();
+    let target_error = case.file.run.target_relative_error;
+    // Checks of the target error at whole strains 1, 2, ... (their steps).
+    let check_at = |k: u64| steps_for(k as f64 * STOP_CHECK_STRAIN);
+    let mut next_check = 1u64;
+    let mut next_snapshot = 0usize;
+    if let Some(snaps) = recovered {
+        // Events at or before the checkpoint's step happened before it.
+        for s in &snaps {
+            h5.write_snapshot(s)?;
+        }
+        next_snapshot = snapshot_steps.partition_point(|&s| s <= sim.steps());
+        if snaps.len() < next_snapshot {
+            // Keep the numbering of the snapshots that follow.
+            eprintln!(
+                "warning: {} of {next_snapshot} snapshots before step {} recovered",
+                snaps.len(),
+                sim.steps()
+            );
+        }
+        while check_at(next_check) <= sim.steps() {
+            next_check += 1;
+        }
+    }
+    h5.append(sim.samples())?;
     let mut bar = ProgressBar::new(report.progress, target, sim.n_particles());
     bar.update(sim.steps(), sim.strain());
-    let mut last_flush = Instant::now();
+    let mut last_checkpoint = Instant::now();
     let mut failure = None;
-    let target_error = case.file.run.target_relative_error;
-    let mut next_check = STOP_CHECK_STRAIN;
     let mut stopped_early = false;
     let mut interrupted = false;
-    // Segments end at the snapshot strains (and at the target); inside a
-    // segment the progress callback stops `run_to_strain` every
-    // FLUSH_INTERVAL so that the series reach the file.
-    let mut ends: Vec<f64> = snapshots.clone();
-    if ends.last() != Some(&target) {
-        ends.push(target);
-    }
-    'run: for (k, &end) in ends.iter().enumerate() {
-        while sim.steps() < steps_for(end) {
-            let r = sim.run_to_strain(end, |p| {
-                bar.update(p.step, p.strain);
-                if last_flush.elapsed() >= FLUSH_INTERVAL || crate::signals::interrupted() {
-                    ControlFlow::Break(())
-                } else {
-                    ControlFlow::Continue(())
-                }
-            });
-            h5.append(sim.samples())?;
-            last_flush = Instant::now();
-            if let Err(e) = r {
-                failure = Some(e);
-                break 'run;
-            }
-            if crate::signals::interrupted() {
-                interrupted = true;
-                break 'run;
-            }
-            if let Some(t) = target_error {
-                if sim.strain() >= next_check {
-                    next_check = sim.strain() + STOP_CHECK_STRAIN;
-                    if reached_target_error(&sim.summary(), t) {
-                        stopped_early = true;
+    loop {
+        // Events of the current step.
+        while next_snapshot < snapshot_steps.len() && snapshot_steps[next_snapshot] <= sim.steps() {
+            h5.snapshot(&sim)?;
+            next_snapshot += 1;
+        }
+        if let Some(t) = target_error {
+            if check_at(next_check) <= sim.steps() {
+                next_check += 1;
+                if reached_target_error(&sim.summary(), t) {
+                    stopped_early = true;
+                    if next_snapshot < snapshot_steps.len() {
                         h5.snapshot(&sim)?;
-                        break 'run;
                     }
+                    break;
                 }
             }
         }
-        if k < snapshots.len() {
-            h5.snapshot(&sim)?;
+        if sim.steps() >= target_steps {
+            break;
+        }
+        if crate::signals::interrupted() {
+            interrupted = true;
+            write_checkpoint(&paths.checkpoint, &sim.checkpoint())?;
+            break;
+        }
+        if checkpointing
+            .every
+            .is_some_and(|every| last_checkpoint.elapsed() >= every)
+        {
+            write_checkpoint(&paths.checkpoint, &sim.checkpoint())?;
+            last_checkpoint = Instant::now();
+        }
+        // Run to the next event, returning to flush the series every
+        // FLUSH_INTERVAL, when a checkpoint is due, and at once after a signal.
+        let mut next_event = target_steps;
+        if let Some(&s) = snapshot_steps.get(next_snapshot) {
+            next_event = next_event.min(s);
+        }
+        if target_error.is_some() {
+            next_event = next_event.min(check_at(next_check));
+        }
+        let flush_started = Instant::now();
+        let r = sim.run_to_step(next_event, target, |p| {
+            bar.update(p.step, p.strain);
+            let checkpoint_due = checkpointing
+                .every
+                .is_some_and(|every| last_checkpoint.elapsed() >= every);
+            if flush_started.elapsed() >= FLUSH_INTERVAL
+                || checkpoint_due
+                || crate::signals::interrupted()
+            {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        });
+        h5.append(sim.samples())?;
+        if let Err(e) = r {
+            failure = Some(e);
+            break;
         }
     }
     h5.append(sim.samples())?;
@@ -334,9 +561,10 @@ pub fn run_case(
     crate::output::write_atomic(&paths.summary, &text)?;
     if let (Some(m), true) = (&message, interrupted && failure.is_none()) {
         return Err(CliError::Interrupted(format!(
-            "{m}; measurements so far written to {} and {}",
+            "{m}; measurements so far written to {} and {}, state saved to {} (continue with --resume)",
             paths.summary.display(),
-            paths.hdf5.display()
+            paths.hdf5.display(),
+            paths.checkpoint.display()
         )));
     }
     if let Some(m) = message {
@@ -346,6 +574,7 @@ pub fn run_case(
             paths.hdf5.display()
         )));
     }
+    remove_if_present(&paths.checkpoint)?;
     if report.summary {
         print_summary(case, &summary, &paths);
     }

@@ -18,7 +18,9 @@
 //! pool, into `DIR/cases/<case-id>/` through the same [`run_case`] as
 //! `granflow run`, next to the effective case TOML (`case.toml`). A rerun
 //! skips the cases whose `summary.json` says `completed` for the same
-//! `case.toml` and redoes the others. After every finished case, and at the
+//! `case.toml`, continues unfinished ones from their checkpoint
+//! (`checkpoint.gfck`, written every `--checkpoint-every` seconds and on
+//! SIGINT/SIGTERM) and starts the others afresh. After every finished case, and at the
 //! end, `DIR/results.csv` and `DIR/results.json` are rewritten (through a
 //! temporary file and a rename): one row per case, so a killed sweep leaves a
 //! valid table. A failed case is recorded with its error and the others go on;
@@ -27,7 +29,10 @@
 use crate::error::CliError;
 use crate::output::{write_atomic, GRANFLOW_VERSION};
 use crate::progress::format_duration;
-use crate::run::{dir_name, prepare_dir, run_case, thread_count, PreparedCase, Report};
+use crate::run::{
+    dir_name, prepare_dir, run_case, thread_count, Checkpointing, PreparedCase, Report,
+    DEFAULT_CHECKPOINT_SECONDS,
+};
 use clap::Args;
 use granflow_config::{CaseError, KNOWN_KEYS};
 use serde::de::{DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
@@ -66,6 +71,9 @@ pub struct SweepArgs {
     /// No progress display.
     #[arg(long)]
     quiet: bool,
+    /// Wall time in seconds between checkpoints of each running case (0: only on SIGINT/SIGTERM).
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_CHECKPOINT_SECONDS)]
+    checkpoint_every: f64,
 }
 
 /// Options of [`run_sweep`].
@@ -79,6 +87,10 @@ pub struct SweepOptions {
     pub progress: bool,
     /// Print one line on stderr for each failed case.
     pub messages: bool,
+    /// Wall time between two checkpoints of a running case (None: only on
+    /// SIGINT/SIGTERM). An unfinished case with a checkpoint and the same
+    /// `case.toml` resumes from it on the next run of the sweep.
+    pub checkpoint_every: Option<Duration>,
 }
 
 /// What a sweep did.
@@ -194,6 +206,7 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
             jobs: args.jobs,
             progress: !args.quiet,
             messages: true,
+            checkpoint_every: Checkpointing::from_seconds(args.checkpoint_every, true)?.every,
         },
     )?;
     println!(
@@ -297,7 +310,12 @@ pub fn run_sweep(path: &Path, options: &SweepOptions) -> Result<SweepOutcome, Cl
                         break;
                     }
                     let result = match &pool {
-                        Ok(pool) => run_one(pool, &cases[i], &cases_dir.join(&cases[i].id)),
+                        Ok(pool) => run_one(
+                            pool,
+                            &cases[i],
+                            &cases_dir.join(&cases[i].id),
+                            options.checkpoint_every,
+                        ),
                         Err(e) => Err(format!("cannot start a worker thread: {e}")),
                     };
                     if tx.send(Event::Finished(i, result)).is_err() {
@@ -393,9 +411,21 @@ enum Event {
 }
 
 /// Run one case into `dir` on `pool`: the effective TOML goes to
-/// `case.toml` first, an old `summary.json` is removed.
-fn run_one(pool: &rayon::ThreadPool, case: &SweepCase, dir: &Path) -> Result<(), String> {
+/// `case.toml` first, an old `summary.json` is removed. A checkpoint left by
+/// an earlier run of the same `case.toml` is resumed.
+fn run_one(
+    pool: &rayon::ThreadPool,
+    case: &SweepCase,
+    dir: &Path,
+    checkpoint_every: Option<Duration>,
+) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let same_case = std::fs::read_to_string(dir.join("case.toml"))
+        .is_ok_and(|stored| stored == case.prepared.case.text);
+    let checkpointing = Checkpointing {
+        every: checkpoint_every,
+        resume: same_case,
+    };
     let summary = dir.join("summary.json");
     match std::fs::remove_file(&summary) {
         Ok(()) => {}
@@ -409,7 +439,7 @@ fn run_one(pool: &rayon::ThreadPool, case: &SweepCase, dir: &Path) -> Result<(),
     };
     let spec = case.prepared.spec.clone();
     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        pool.install(|| run_case(&case.prepared.case, spec, dir, report))
+        pool.install(|| run_case(&case.prepared.case, spec, dir, report, checkpointing))
     }));
     match run {
         Ok(Ok(())) => Ok(()),

@@ -74,6 +74,8 @@ use crate::neighbor::{Ended, ImageCode, NeighborList, IMAGE_CODES, NO_CONTACT};
 use crate::particles::Particles;
 use crate::scene::{self, PackingOptions, PackingReport, Rng, SizeDistribution};
 
+mod checkpoint;
+
 /// Length of the image shift table (a power of two >= [`IMAGE_CODES`], so
 /// that a masked code needs no bounds check).
 const IMAGE_TABLE: usize = 64;
@@ -393,6 +395,16 @@ pub struct RunParameters {
     pub volume: f64,
     /// Effective mass of the mean pair (kg).
     pub mean_pair_effective_mass: f64,
+}
+
+impl RunParameters {
+    /// The step at which the strain `gdot t` reaches `strain`:
+    /// `ceil(strain / (gdot dt))`; None without shear or for a negative or
+    /// non-finite strain.
+    pub fn steps_to_strain(&self, strain: f64) -> Option<u64> {
+        let rate = self.shear_rate_per_s * self.dt;
+        (rate > 0.0 && strain.is_finite() && strain >= 0.0).then(|| (strain / rate).ceil() as u64)
+    }
 }
 
 /// One touching pair.
@@ -1398,15 +1410,23 @@ impl Simulation {
         r
     }
 
-    /// Run until the strain `gdot t` reaches `strain`, calling `progress`
-    /// about every 1 % of the way (and at the end); the callback may stop the
-    /// run early with `ControlFlow::Break(())`. Fails, naming `shear_rate`,
-    /// without shear.
+    /// Run until the strain `gdot t` reaches `strain` (step
+    /// `ceil(strain / (gdot dt))`), calling `progress` about every 1 % of
+    /// the way (and at the end); the callback may stop the run early with
+    /// `ControlFlow::Break(())`. Fails, naming `shear_rate`, without shear.
     pub fn run_to_strain(
         &mut self,
         strain: f64,
-        mut progress: impl FnMut(Progress) -> ControlFlow<()>,
+        progress: impl FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<()> {
+        let target = self.steps_to_strain(strain)?;
+        self.run_to_step(target, strain, progress)
+    }
+
+    /// The step at which the strain reaches `strain`:
+    /// `ceil(strain / (gdot dt))`. Fails, naming `shear_rate`, without
+    /// shear, and naming `strain` when it is negative or not finite.
+    pub fn steps_to_strain(&self, strain: f64) -> Result<u64> {
         let rate = self.run.shear_rate_per_s * self.run.dt;
         if rate.is_nan() || rate <= 0.0 {
             return Err(Error::invalid(
@@ -1416,15 +1436,30 @@ impl Simulation {
             ));
         }
         crate::error::non_negative("strain", strain)?;
-        let target = (strain / rate).ceil() as u64;
-        let batch = (target / 100).clamp(1, 10_000);
+        self.run
+            .steps_to_strain(strain)
+            .ok_or_else(|| Error::invalid("strain", strain, "a finite number >= 0"))
+    }
+
+    /// Run until step `target` (nothing if already there), in batches of
+    /// about 1 % of the remaining steps, calling `progress` after each
+    /// (`target_strain` is what it reports as the goal); the callback may
+    /// stop the run early with `ControlFlow::Break(())`. How the steps are
+    /// split into calls does not change a bit of the result.
+    pub fn run_to_step(
+        &mut self,
+        target: u64,
+        target_strain: f64,
+        mut progress: impl FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<()> {
+        let batch = (target.saturating_sub(self.step) / 100).clamp(1, 10_000);
         while self.step < target {
             let n = batch.min(target - self.step);
             self.step(n)?;
             let p = Progress {
                 step: self.step,
                 strain: self.strain(),
-                target_strain: strain,
+                target_strain,
             };
             if progress(p).is_break() {
                 break;

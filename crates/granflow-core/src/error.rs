@@ -37,6 +37,9 @@ pub enum Error {
     NoConvergence(String),
     /// A feature that exists in the interface but is not implemented.
     NotSupported(String),
+    /// A checkpoint that cannot be resumed: truncated, corrupted, from
+    /// another format or version, or written for another case.
+    BadCheckpoint(String),
 }
 
 impl Error {
@@ -67,6 +70,7 @@ impl fmt::Display for Error {
             Error::Unreachable(msg) => write!(f, "unreachable target: {msg}"),
             Error::NoConvergence(msg) => write!(f, "no convergence: {msg}"),
             Error::NotSupported(msg) => write!(f, "not supported: {msg}"),
+            Error::BadCheckpoint(msg) => write!(f, "bad checkpoint: {msg}"),
         }
     }
 }

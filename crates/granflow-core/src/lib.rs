@@ -6,12 +6,14 @@
 //! and reference models the code is checked against ([`reference`]).
 //! The sheared-box engine ([`engine`]) builds on the Lees–Edwards box ([`domain`]),
 //! the particle store ([`particles`]), neighbour lists ([`neighbor`]),
-//! packings and size distributions ([`scene`]) and measurements ([`measure`]).
+//! packings and size distributions ([`scene`]) and measurements ([`measure`]);
+//! its full state is saved and resumed to the bit through [`checkpoint`].
 //!
 //! Conventions follow Ji & Shen (2006), *Effect of contact force models on
 //! granular flow dynamics*, J. Eng. Mech. 132(11):1252; SI units throughout.
 
 pub mod calibrate;
+pub mod checkpoint;
 pub mod collision;
 pub mod contact;
 pub mod domain;

@@ -370,6 +370,104 @@ impl NeighborList {
         }
     }
 
+    /// The incidence of each particle as the second member of a pair
+    /// (`jinc_start`, `jinc`) from `pair`, for `n` particles.
+    fn index_incidence(&mut self, n: usize) {
+        self.jinc_start.iter_mut().for_each(|c| *c = 0);
+        for p in &self.pair {
+            self.jinc_start[p[1] as usize + 1] += 1;
+        }
+        for k in 1..self.jinc_start.len() {
+            self.jinc_start[k] += self.jinc_start[k - 1];
+        }
+        self.jinc.clear();
+        self.jinc.resize(self.pair.len(), 0);
+        {
+            let mut fill = std::mem::take(&mut self.row_buf);
+            fill.clear();
+            fill.extend_from_slice(&self.jinc_start[..n]);
+            for (k, p) in self.pair.iter().enumerate() {
+                let j = p[1] as usize;
+                self.jinc[fill[j] as usize] = k as u32;
+                fill[j] += 1;
+            }
+            self.row_buf = fill;
+        }
+    }
+
+    /// Append the dynamic state (the pair list, its image codes and contact
+    /// births, the build offset, the displacement tracking and the build
+    /// count) to a checkpoint payload; everything else is scratch rebuilt at
+    /// the next build or geometry fixed by [`new`](Self::new).
+    pub(crate) fn save_state(&self, w: &mut crate::checkpoint::Writer) {
+        w.u32s(&self.pair);
+        w.u32_vec(&self.row_start);
+        w.bytes(&self.code);
+        w.u64_vec(&self.birth);
+        w.f64(self.build_offset);
+        w.f64s(&self.disp);
+        w.f64(self.max_disp);
+        w.u64(self.steps_since);
+        w.u64(self.rebuilds);
+    }
+
+    /// Read back what [`save_state`](Self::save_state) wrote into a list made
+    /// by [`new`](Self::new) for the same `n` particles, checking every
+    /// length and index.
+    pub(crate) fn load_state(&mut self, r: &mut crate::checkpoint::Reader<'_>) -> Result<()> {
+        use crate::checkpoint::ensure;
+        let n = self.disp.len();
+        let pair = r.u32s::<2>()?;
+        let row_start = r.u32_vec()?;
+        let code = r.bytes()?;
+        let birth = r.u64_vec()?;
+        let np = pair.len();
+        ensure(
+            row_start.len() == n + 1,
+            "the pair list has the wrong number of rows",
+        )?;
+        ensure(
+            row_start[0] == 0
+                && row_start.windows(2).all(|w| w[0] <= w[1])
+                && row_start[n] as usize == np,
+            "the rows of the pair list are out of order",
+        )?;
+        ensure(
+            pair.iter().enumerate().all(|(k, p)| {
+                let i = p[0] as usize;
+                i < n
+                    && (p[1] as usize) < n
+                    && row_start[i] as usize <= k
+                    && k < row_start[i + 1] as usize
+            }),
+            "a pair names a particle outside the box or the wrong row",
+        )?;
+        ensure(
+            code.len() == np && code.iter().all(|&c| (c as usize) < IMAGE_CODES),
+            "the image codes do not match the pairs",
+        )?;
+        ensure(
+            birth.len() == if self.track { np } else { 0 },
+            "the contact births do not match the pairs",
+        )?;
+        self.pair = pair;
+        self.row_start = row_start;
+        self.code = code;
+        self.birth = birth;
+        self.build_offset = r.f64()?;
+        let disp = r.f64s::<3>()?;
+        ensure(
+            disp.len() == n,
+            "the displacement tracking has the wrong length",
+        )?;
+        self.disp = disp;
+        self.max_disp = r.f64()?;
+        self.steps_since = r.u64()?;
+        self.rebuilds = r.u64()?;
+        self.index_incidence(n);
+        Ok(())
+    }
+
     /// Rebuild cells and pairs for positions `pos` (inside the box) and radii
     /// `radius` at step `step`, carrying contact birth steps over; resets the
     /// displacement tracking. Allocates only when the list grows.
@@ -499,27 +597,7 @@ impl NeighborList {
             }
         }
 
-        // Incidence of each particle as the second member of a pair.
-        self.jinc_start.iter_mut().for_each(|c| *c = 0);
-        for p in &self.pair {
-            self.jinc_start[p[1] as usize + 1] += 1;
-        }
-        for k in 1..self.jinc_start.len() {
-            self.jinc_start[k] += self.jinc_start[k - 1];
-        }
-        self.jinc.clear();
-        self.jinc.resize(self.pair.len(), 0);
-        {
-            let mut fill = std::mem::take(&mut self.row_buf);
-            fill.clear();
-            fill.extend_from_slice(&self.jinc_start[..n]);
-            for (k, p) in self.pair.iter().enumerate() {
-                let j = p[1] as usize;
-                self.jinc[fill[j] as usize] = k as u32;
-                fill[j] += 1;
-            }
-            self.row_buf = fill;
-        }
+        self.index_incidence(n);
 
         let mut ended = Ended::default();
         if self.track {

@@ -27,6 +27,9 @@ pub fn sweep(
         jobs,
         progress: !quiet,
         messages: !quiet,
+        checkpoint_every: Some(std::time::Duration::from_secs_f64(
+            granflow_cli::run::DEFAULT_CHECKPOINT_SECONDS,
+        )),
     };
     let result = py.detach(|| {
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_sweep(&path, &options)))
