@@ -420,6 +420,29 @@ class Simulation:
         """Build from a dict with the structure of the TOML file (named
         ``<dict>`` in messages). Values: bool, int, float, str, dict, list,
         tuple, or numpy arrays and scalars; None is an error (leave the key out)."""
+    @staticmethod
+    def resume(
+        checkpoint: Union[str, os.PathLike[str]],
+        source: Union[str, os.PathLike[str], CaseDict],
+        *,
+        set: Overrides = None,
+    ) -> Simulation:
+        """Continue the run saved in the file ``checkpoint`` (by
+        :meth:`save_checkpoint` or ``granflow run``); ``source`` and ``set``
+        give its case as for ``Simulation(source, set=...)`` and must be the
+        case that wrote it. The resumed run continues to the bit as the
+        uninterrupted one would, for any thread count.
+
+        Raises:
+            ParameterError: (a ValueError) ``cannot resume from PATH: bad
+                checkpoint: ...``: truncated, corrupted, another format or
+                granflow version, or written for a different case (naming
+                the first differing field).
+            FileNotFoundError: (or another OSError) the file cannot be read.
+        """
+    def save_checkpoint(self, path: Union[str, os.PathLike[str]]) -> None:
+        """Save the full state to ``path`` (through ``path.partial`` and a
+        rename, so ``path`` always holds a whole checkpoint)."""
     def step(self, n: int) -> None:
         """Advance ``n`` >= 0 steps (GIL released)."""
     def run(self, strain: Optional[float] = None) -> None:

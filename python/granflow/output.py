@@ -145,13 +145,20 @@ def read_run(path: Union[str, os.PathLike]) -> Run:
 
     Raises:
         FileNotFoundError: no ``run.h5`` at ``path``.
-        ValueError: the file's ``format_version`` is not one this reader knows,
-            or a required group is missing.
+        ValueError: the file is not readable HDF5 (truncated or corrupted),
+            its ``format_version`` is not one this reader knows, or a required
+            group is missing.
         ImportError: h5py is not installed.
     """
     h5py = _h5py()
     h5, summary_path = _locate(path)
-    with h5py.File(h5, "r") as f:
+    try:
+        handle = h5py.File(h5, "r")
+    except FileNotFoundError:
+        raise
+    except OSError as e:
+        raise ValueError(f"{h5}: not a readable HDF5 file (truncated or corrupted?): {e}") from e
+    with handle as f:
         attrs = {k: _plain(v) for k, v in f.attrs.items()}
         version = attrs.get("format_version")
         if version != FORMAT_VERSION:

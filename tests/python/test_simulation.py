@@ -534,9 +534,84 @@ def test_read_run_falls_back_to_the_summary_attribute_and_checks_the_version(tmp
         granflow.read_run(tmp_path / "a")
     with pytest.raises(FileNotFoundError):
         granflow.read_run(tmp_path / "missing")
+    # A truncated file (a copy cut in half) is named, not an h5py traceback.
+    data = (tmp_path / "a" / "run.h5").read_bytes()
+    (tmp_path / "a" / "run.h5").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match=r"run\.h5: not a readable HDF5 file \(truncated or corrupted\?\)"):
+        granflow.read_run(tmp_path / "a")
 
 
 def test_simulation_series_and_the_file_share_names():
     s = granflow.Simulation(CASE)
     s.step(10)
     assert tuple(s.series()) == SERIES_KEYS
+
+
+# --- checkpoints -------------------------------------------------------------
+
+
+def physics(summary):
+    return {k: v for k, v in summary.items() if k not in ("wall_seconds", "particle_steps_per_second", "threads")}
+
+
+def test_a_resumed_simulation_continues_to_the_bit(tmp_path):
+    ref = granflow.Simulation(CASE)
+    ref.step(400)
+    a = granflow.Simulation(CASE)
+    a.step(150)
+    path = tmp_path / "state.gfck"
+    a.save_checkpoint(path)
+    assert not (tmp_path / "state.gfck.partial").exists()
+    b = granflow.Simulation.resume(path, CASE)
+    assert b.steps == 150
+    assert bits(b.positions).tolist() == bits(a.positions).tolist()
+    b.step(250)
+    assert bits(b.positions).tolist() == bits(ref.positions).tolist()
+    assert bits(b.velocities).tolist() == bits(ref.velocities).tolist()
+    assert physics(b.summary()) == physics(ref.summary())
+    for k, v in ref.series().items():
+        assert bits(b.series()[k]).tolist() == bits(v).tolist(), k
+
+
+def test_bad_checkpoints_raise_value_error_naming_the_file(tmp_path):
+    a = granflow.Simulation(CASE)
+    a.step(20)
+    path = tmp_path / "state.gfck"
+    a.save_checkpoint(path)
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 2])
+    with pytest.raises(ValueError, match=r"^cannot resume from .*state\.gfck: bad checkpoint: truncated: "):
+        granflow.Simulation.resume(path, CASE)
+    path.write_bytes(good)
+    with pytest.raises(
+        granflow.ParameterError,
+        match=r"written for a different case \(solid_fraction: 0\.5 in the checkpoint, solid_fraction: 0\.45 now\)",
+    ):
+        granflow.Simulation.resume(path, case(**{"flow.solid_fraction": 0.45}))
+    with pytest.raises(FileNotFoundError):
+        granflow.Simulation.resume(tmp_path / "missing.gfck", CASE)
+
+
+def test_cli_checkpoints_resume_in_python(tmp_path, case_file):
+    """A checkpoint of `granflow run` (SIGTERM) opens in Python with its case."""
+    import subprocess
+    import shutil
+
+    exe = shutil.which("granflow") or os.path.join(os.path.dirname(__file__), "../../target/release/granflow")
+    assert os.path.exists(exe), "build the CLI first: cargo build --release -p granflow-cli"
+    out = tmp_path / "run"
+    p = subprocess.Popen(
+        [exe, "run", str(case_file), "--out", str(out), "--quiet", "--set", "run.strain=100000"],
+        stderr=subprocess.PIPE,
+    )
+    t0 = time.time()
+    while not (out / "run.h5.partial").exists() and time.time() - t0 < 30:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=60) == 130
+    sim = granflow.Simulation.resume(out / "checkpoint.gfck", case_file, set={"run.strain": 100000})
+    assert sim.steps > 0
+    fresh = granflow.Simulation(case_file, set={"run.strain": 100000})
+    fresh.step(sim.steps)
+    assert bits(sim.positions).tolist() == bits(fresh.positions).tolist()

@@ -163,3 +163,42 @@ fn truncated_and_corrupted_checkpoints_are_errors_not_panics() {
     let m = bad_checkpoint(Simulation::resume(scene(law), b"PK\x03\x04 a zip file"));
     assert_eq!(m, "not a granflow checkpoint (wrong magic bytes)");
 }
+
+#[test]
+fn payload_damage_behind_a_valid_checksum_never_panics() {
+    // A checkpoint altered and re-checksummed (not by this code) must give
+    // an error or a state that steps without panicking: every array length
+    // and index is checked on the way in.
+    use granflow_core::checkpoint::{fnv1a64, GRANFLOW_VERSION};
+    let law = laws()[0];
+    let mut sim = Simulation::new(scene(law)).unwrap();
+    sim.step(40).unwrap();
+    let bytes = sim.checkpoint();
+    let start = 8 + 4 + 8 + GRANFLOW_VERSION.len() + 8;
+    let end = bytes.len() - 8;
+    let (mut errors, mut ran) = (0, 0);
+    for k in (start..end).step_by((end - start) / 600 + 1) {
+        for mask in [0x01u8, 0x80] {
+            let mut b = bytes.clone();
+            b[k] ^= mask;
+            let sum = fnv1a64(&b[..end]);
+            b[end..].copy_from_slice(&sum.to_le_bytes());
+            let r = std::panic::catch_unwind(|| match Simulation::resume(scene(law), &b) {
+                Ok(mut s) => {
+                    let _ = s.step(5);
+                    let _ = s.summary();
+                    let _ = s.contacts();
+                    true
+                }
+                Err(_) => false,
+            });
+            match r {
+                Ok(true) => ran += 1,
+                Ok(false) => errors += 1,
+                Err(_) => panic!("a damaged byte at {k} (mask {mask:#x}) panicked"),
+            }
+        }
+    }
+    println!("{errors} damaged checkpoints refused, {ran} resumed and stepped");
+    assert!(errors > 0 && ran > 0);
+}

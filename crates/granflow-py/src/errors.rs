@@ -7,6 +7,7 @@
 //! | `Unreachable` (no damping reaches the target, no contact time) | `granflow.UnreachableError` | `ValueError` |
 //! | `NoConvergence` | `granflow.NoConvergenceError` | `RuntimeError` |
 //! | `NotSupported` | `granflow.NotSupportedError` | `NotImplementedError` |
+//! | `BadCheckpoint` (truncated, corrupted, other version or case) | `granflow.ParameterError` | `ValueError` |
 //! | case-file [`CaseError`] (syntax, unknown key, bad value) | `granflow.ParameterError` | `ValueError` |
 //! | a case file that cannot be read | `FileNotFoundError`, `PermissionError`, ... (by errno) | `OSError` |
 //! | a Rust panic (a bug) | `granflow.GranflowError` | |
@@ -128,6 +129,19 @@ fn raise(pick: fn(&Exceptions) -> &Py<PyType>, message: String) -> PyErr {
         Ok(classes) => PyErr::from_type(pick(classes).bind(py).clone(), message),
         Err(err) => err,
     })
+}
+
+/// A checkpoint that cannot be resumed (`Error::BadCheckpoint`, or any core
+/// error met while restoring it) as the class of `e`, with the file named:
+/// `cannot resume from PATH: bad checkpoint: truncated: ...`.
+pub fn checkpoint_error(path: &std::path::Path, e: Error) -> PyErr {
+    let message = format!("cannot resume from {}: {e}", path.display());
+    match e {
+        Error::NoConvergence(_) => raise(|c| &c.no_convergence, message),
+        Error::NotSupported(_) => raise(|c| &c.not_supported, message),
+        Error::Unreachable(_) => raise(|c| &c.unreachable, message),
+        _ => raise(|c| &c.parameter, message),
+    }
 }
 
 /// A case-file error (TOML syntax, unknown key, wrong type, bad value) as a

@@ -15,7 +15,7 @@
 //! the simulation broken: every later call raises the same error rather
 //! than read a state the panic left inconsistent.
 
-use crate::errors::{case_error, internal_error, io_error, to_py_err};
+use crate::errors::{case_error, checkpoint_error, internal_error, io_error, to_py_err};
 use granflow_config::{load_case, Case, CaseError};
 use granflow_core::engine::Simulation as CoreSimulation;
 use granflow_core::measure::Sample;
@@ -317,6 +317,16 @@ pub struct Simulation {
 impl Simulation {
     /// Build from a loaded case (the packing is generated with the GIL released).
     fn build(py: Python<'_>, case: Case) -> PyResult<Simulation> {
+        Self::build_or_resume(py, case, None)
+    }
+
+    /// Build from a loaded case, or restore it from a checkpoint file's
+    /// path and bytes.
+    fn build_or_resume(
+        py: Python<'_>,
+        case: Case,
+        checkpoint: Option<(&std::path::Path, &[u8])>,
+    ) -> PyResult<Simulation> {
         let (spec, run) = case.to_spec().map_err(case_err)?;
         if run.n_particles > MAX_PARTICLES {
             let key = "box.size_in_diameters";
@@ -331,15 +341,51 @@ impl Simulation {
                 ),
             }));
         }
-        match py.detach(|| guarded(|| CoreSimulation::new(spec))) {
+        let make = || match checkpoint {
+            None => CoreSimulation::new(spec),
+            Some((_, bytes)) => CoreSimulation::resume(spec, bytes),
+        };
+        match py.detach(|| guarded(make)) {
             Ok(inner) => Ok(Simulation {
                 inner,
                 case,
                 broken: None,
             }),
-            Err(Failure::Core(e)) => Err(to_py_err(e)),
+            Err(Failure::Core(e)) => Err(match checkpoint {
+                None => to_py_err(e),
+                Some((path, _)) => checkpoint_error(path, e),
+            }),
             Err(Failure::Panic(m)) => Err(internal_error(&m)),
         }
+    }
+
+    /// The case of a `Simulation(source, set=...)` call (see `new`).
+    fn case_from(source: &Bound<'_, PyAny>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Case> {
+        let set = overrides(set).map_err(|e| case_error(&e))?;
+        if source.is_instance_of::<PyDict>() {
+            let text = dict_to_toml(source).map_err(|e| case_error(&e))?;
+            return load_case(&text, DICT_SOURCE, &set).map_err(case_err);
+        }
+        let path: PathBuf = if let Ok(s) = source.cast::<PyString>() {
+            let text = s.to_str()?;
+            if text.contains('\n') {
+                return load_case(text, STRING_SOURCE, &set).map_err(case_err);
+            }
+            PathBuf::from(text)
+        } else if is_path_like(source) {
+            source.extract()?
+        } else {
+            return Err(case_error(&key_error(
+                "Simulation",
+                "",
+                format!(
+                    "expected a path, a TOML string or a dict, not {}",
+                    type_name(source)
+                ),
+            )));
+        };
+        let text = std::fs::read_to_string(&path).map_err(|e| io_error(&path, &e))?;
+        load_case(&text, &path.display().to_string(), &set).map_err(case_err)
     }
 
     fn from_text(py: Python<'_>, text: &str, source: &str, set: Vec<String>) -> PyResult<Self> {
@@ -415,27 +461,39 @@ impl Simulation {
         source: &Bound<'_, PyAny>,
         set: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        if source.is_instance_of::<PyDict>() {
-            return Self::from_dict(py, source, set);
-        }
-        if let Ok(s) = source.cast::<PyString>() {
-            let text = s.to_str()?;
-            if text.contains('\n') {
-                return Self::from_toml(py, text, set);
-            }
-            return Self::from_file(py, PathBuf::from(text), set);
-        }
-        if is_path_like(source) {
-            return Self::from_file(py, source.extract()?, set);
-        }
-        Err(case_error(&key_error(
-            "Simulation",
-            "",
-            format!(
-                "expected a path, a TOML string or a dict, not {}",
-                type_name(source)
-            ),
-        )))
+        Self::build(py, Self::case_from(source, set)?)
+    }
+
+    /// Continue the run saved in the checkpoint file `checkpoint` (written by
+    /// `save_checkpoint` or by `granflow run`): `source` and `set` give its
+    /// case as for `Simulation(source, set=...)`, which must be the case that
+    /// wrote it. The resumed run continues to the bit as the uninterrupted
+    /// one. A truncated, corrupted or foreign checkpoint raises ValueError
+    /// (`ParameterError`) naming the file and the problem.
+    #[staticmethod]
+    #[pyo3(signature = (checkpoint, source, *, set = None))]
+    fn resume(
+        py: Python<'_>,
+        checkpoint: PathBuf,
+        source: &Bound<'_, PyAny>,
+        set: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let case = Self::case_from(source, set)?;
+        let bytes = std::fs::read(&checkpoint).map_err(|e| io_error(&checkpoint, &e))?;
+        Self::build_or_resume(py, case, Some((&checkpoint, &bytes)))
+    }
+
+    /// Save the full state to the file `path` (through `path.partial` and a
+    /// rename, so `path` always holds a whole checkpoint); `Simulation.resume`
+    /// continues from it to the bit.
+    fn save_checkpoint(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let sim = self.live()?;
+        let bytes = py.detach(|| sim.checkpoint());
+        let mut tmp = path.clone().into_os_string();
+        tmp.push(".partial");
+        let tmp = PathBuf::from(tmp);
+        std::fs::write(&tmp, &bytes).map_err(|e| io_error(&tmp, &e))?;
+        std::fs::rename(&tmp, &path).map_err(|e| io_error(&path, &e))
     }
 
     /// Build from the case file at `path` (str or os.PathLike).

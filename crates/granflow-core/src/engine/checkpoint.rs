@@ -148,9 +148,9 @@ fn get_packing(r: &mut Reader<'_>) -> Result<PackingReport> {
 
 impl Simulation {
     /// The full state as checkpoint bytes (format: [`crate::checkpoint`]);
-    /// [`Simulation::resume`] continues from them to the bit. About
-    /// `250 + 60 Z` bytes per particle (Z neighbour pairs per particle, 4–8
-    /// in dense flow) plus 150 bytes per sample.
+    /// [`Simulation::resume`] continues from them to the bit. Size:
+    /// `188 + 41 Z` bytes per particle (Z listed pairs per particle, about 5
+    /// at phi = 0.6 with the default skin) plus 176 bytes per sample.
     pub fn checkpoint(&self) -> Vec<u8> {
         // Every field named, so a new one cannot be forgotten here.
         let Simulation {
