@@ -538,3 +538,29 @@ def sweep(
     ``out`` (default ``sweeps/<sweep name>``), ``jobs`` cases at a time;
     returns the path of ``results.json``. Use :func:`granflow.sweep`, which
     returns the table."""
+
+
+STOP_MIN_STEADY_SAMPLES: int
+"""Steady samples a window needs before ``run.target_relative_error`` may end a run."""
+
+def block_average(series: Sequence[float]) -> Dict[str, Any]:
+    """Mean and standard error of a correlated series by fitted block
+    averaging (the blocking curve fitted to exponential correlations):
+    ``{"mean", "std_err", "correlation_time", "reliable"}`` (the correlation
+    time in samples; reliable when the series spans at least 50 of them).
+    Raises ParameterError (a ValueError) on NaN or infinite values."""
+
+def mser5(series: Sequence[float]) -> int:
+    """MSER-5 truncation point: the index of the first steady sample (0 for
+    fewer than 50 samples)."""
+
+def steady_stress(
+    tau_xy: Sequence[float], tau_yy: Sequence[float], target: Optional[float] = None
+) -> Dict[str, Any]:
+    """The steady state of the stress series as every summary defines it:
+    ``{"start", "samples", "correlation_time", "tau_xy": {"mean", "std_err"},
+    "tau_yy": {...}}`` (the window starts at the later MSER-5 point of the
+    two series), plus ``"reached"`` when ``target`` is given: the stopping
+    rule of ``run.target_relative_error`` (at least STOP_MIN_STEADY_SAMPLES
+    steady samples spanning at least 50 correlation times, both relative
+    standard errors <= target)."""

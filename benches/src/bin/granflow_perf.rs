@@ -6,7 +6,15 @@
 //!               [--side 10 | --n 1135] [--steps 20000 | --strain X] [--threads 1]
 //!               [--fraction 50] [--skin 0.2] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
+//!               [--max-overlap 0.5] [--mono] [--export-final FILE]
 //! ```
+//! `--max-overlap` sets `max_overlap_over_radius` (the overlap safety limit,
+//! a fraction of the smaller radius in (0, 1]; default 0.5): the paper's
+//! S = 10^-0.5 points with the linear law and beta = 1/4 at high phi need 1.
+//! `--mono` makes every grain one mean diameter D (instead of uniform in
+//! [0.9 D, 1.1 D]): the Hertz laws then map exactly onto one LAMMPS atom type.
+//! `--export-final` writes `id x y z vx vy vz` (ids from 1 as in the LAMMPS
+//! data file, SI units) after the steps of the first repetition.
 //! `--n` sets the cubic box side holding about that many particles at the
 //! given solid fraction ([`granflow_benches::side_for`]; `--n 1e5` for the
 //! scaling runs).
@@ -16,6 +24,7 @@
 
 use std::io::Write;
 
+use granflow_core::contact::NormalLaw;
 use granflow_core::engine::{Simulation, TimeStep};
 use granflow_core::Result;
 
@@ -34,8 +43,11 @@ struct Args {
     seed: u64,
     avg_from: f64,
     export: Option<String>,
+    export_final: Option<String>,
     repeat: usize,
     sample_interval: u64,
+    max_overlap: f64,
+    mono: bool,
 }
 
 fn parse() -> std::result::Result<Args, String> {
@@ -54,13 +66,20 @@ fn parse() -> std::result::Result<Args, String> {
         seed: 1,
         avg_from: 0.0,
         export: None,
+        export_final: None,
         repeat: 1,
         sample_interval: 100,
+        max_overlap: granflow_core::engine::MAX_OVERLAP_OVER_RADIUS,
+        mono: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         if k == "--track" {
             a.track = true;
+            continue;
+        }
+        if k == "--mono" {
+            a.mono = true;
             continue;
         }
         let v = it.next().ok_or(format!("{k} needs a value"))?;
@@ -79,8 +98,10 @@ fn parse() -> std::result::Result<Args, String> {
             "--seed" => a.seed = num(&v)? as u64,
             "--avg-from-strain" => a.avg_from = num(&v)?,
             "--export-lammps" => a.export = Some(v),
+            "--export-final" => a.export_final = Some(v),
             "--repeat" => a.repeat = num(&v)? as usize,
             "--sample-interval" => a.sample_interval = num(&v)? as u64,
+            "--max-overlap" => a.max_overlap = num(&v)?,
             _ => return Err(format!("unknown option {k}")),
         }
     }
@@ -128,7 +149,26 @@ fn export_lammps(sim: &Simulation, path: &str) -> std::io::Result<()> {
     Ok(())
 }
 
-fn one(a: &Args) -> Result<String> {
+/// Write `id x y z vx vy vz` of every particle (ids from 1).
+fn export_final(sim: &Simulation, path: &str) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    for (i, (r, v)) in sim.positions().iter().zip(sim.velocities()).enumerate() {
+        writeln!(
+            f,
+            "{} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e}",
+            i + 1,
+            r[0],
+            r[1],
+            r[2],
+            v[0],
+            v[1],
+            v[2]
+        )?;
+    }
+    Ok(())
+}
+
+fn one(a: &Args, first: bool) -> Result<String> {
     let law = granflow_benches::law(&a.law).ok_or(granflow_core::Error::InvalidParameter {
         name: "law",
         value: a.law.clone(),
@@ -143,6 +183,12 @@ fn one(a: &Args) -> Result<String> {
     spec.seed = a.seed;
     spec.track_contact_durations = a.track;
     spec.sample_interval = a.sample_interval;
+    spec.max_overlap_over_radius = a.max_overlap;
+    if a.mono {
+        spec.diameter = granflow_core::scene::SizeDistribution::Monodisperse {
+            diameter: spec.diameter.mean(),
+        };
+    }
     let mut sim = Simulation::new(spec)?;
     if let Some(p) = &a.export {
         export_lammps(&sim, p).map_err(|e| granflow_core::Error::InvalidParameter {
@@ -158,6 +204,13 @@ fn one(a: &Args) -> Result<String> {
         (None, None) => 20_000,
     };
     sim.step(steps)?;
+    if let (Some(p), true) = (&a.export_final, first) {
+        export_final(&sim, p).map_err(|e| granflow_core::Error::InvalidParameter {
+            name: "export-final",
+            value: format!("{p}: {e}"),
+            allowed: "a writable path",
+        })?;
+    }
     let s = sim.summary();
     let scale =
         1.0 / (sim.spec().density * run.mean_diameter.powi(2) * run.shear_rate_per_s.powi(2));
@@ -184,6 +237,10 @@ fn one(a: &Args) -> Result<String> {
         "avg_samples": tail.len(),
         "tau_xy": txy, "tau_yy": tyy, "coordination": z,
         "shear_rate_per_s": run.shear_rate_per_s,
+        "max_overlap_over_radius": a.max_overlap, "mono": a.mono,
+        "law_k": law.stiffness(), "law_c": law.damping(),
+        "law_alpha": law.alpha(), "law_beta": law.beta(),
+        "density": sim.spec().density, "mean_diameter": run.mean_diameter,
     });
     Ok(out.to_string())
 }
@@ -201,8 +258,8 @@ fn main() {
         .build()
         .expect("thread pool");
     pool.install(|| {
-        for _ in 0..a.repeat {
-            match one(&a) {
+        for k in 0..a.repeat {
+            match one(&a, k == 0) {
                 Ok(s) => println!("{s}"),
                 Err(e) => {
                     eprintln!("granflow-perf: {e}");

@@ -39,19 +39,6 @@ pub const DEFAULT_CHECKPOINT_SECONDS: f64 = 300.0;
 pub const DEFAULT_SNAPSHOTS: u32 = 5;
 /// Strain between checks of `run.target_relative_error`.
 pub const STOP_CHECK_STRAIN: f64 = 1.0;
-/// Steady samples required before `run.target_relative_error` may stop a run
-/// (block averaging needs enough blocks to be trusted).
-pub const STOP_MIN_STEADY_SAMPLES: usize = 256;
-
-/// Whether the steady-state error bars of `s` have reached `target`
-/// (relative standard error of both tau_xy and tau_yy).
-pub fn reached_target_error(s: &granflow_core::engine::Summary, target: f64) -> bool {
-    let rel = |e: &Estimate| (e.std_err / e.mean).abs();
-    s.steady_samples >= STOP_MIN_STEADY_SAMPLES
-        && rel(&s.tau_xy) <= target
-        && rel(&s.tau_yy) <= target
-}
-
 /// `granflow run`.
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -475,7 +462,7 @@ pub fn run_case(
         if let Some(t) = target_error {
             if check_at(next_check) <= sim.steps() {
                 next_check += 1;
-                if reached_target_error(&sim.summary(), t) {
+                if sim.steady_stress().reached(t) {
                     stopped_early = true;
                     if next_snapshot < snapshot_steps.len() {
                         h5.snapshot(&sim)?;

@@ -1530,6 +1530,25 @@ impl Simulation {
         s
     }
 
+    /// The steady state of the dimensionless stress series so far: its start
+    /// (MSER-5), the estimates of tau*_xy and tau*_yy and their correlation
+    /// time; [`measure::SteadyStress::reached`] is the stopping rule of
+    /// `run.target_relative_error`.
+    pub fn steady_stress(&self) -> measure::SteadyStress {
+        let scale = {
+            let d = self.run.mean_diameter;
+            let g = self.run.shear_rate_per_s;
+            1.0 / (self.spec.density * d * d * g * g)
+        };
+        let xy: Vec<f64> = (self.samples.iter())
+            .map(|s| (s.kinetic.xy + s.contact.xy) * scale)
+            .collect();
+        let yy: Vec<f64> = (self.samples.iter())
+            .map(|s| (s.kinetic.yy + s.contact.yy) * scale)
+            .collect();
+        measure::SteadyStress::of(&xy, &yy)
+    }
+
     /// Steady-state summary of the time series so far (see [`Summary`]).
     pub fn summary(&self) -> Summary {
         let scale = {
@@ -1541,9 +1560,7 @@ impl Simulation {
         let series = |f: &dyn Fn(&Sample) -> f64, from: usize| -> Vec<f64> {
             all[from..].iter().map(f).collect()
         };
-        let xy_all = series(&|s| (s.kinetic.xy + s.contact.xy) * scale, 0);
-        let yy_all = series(&|s| (s.kinetic.yy + s.contact.yy) * scale, 0);
-        let start = measure::mser5(&xy_all).max(measure::mser5(&yy_all));
+        let start = self.steady_stress().start;
         let est = |f: &dyn Fn(&Sample) -> f64| measure::estimate(&series(f, start));
         let steady = &all[start.min(all.len())..];
         let kin = |c: fn(&Stress) -> f64| est(&move |s: &Sample| c(&s.kinetic) * scale);

@@ -9,6 +9,7 @@
 //! The pure-Python package `python/granflow` re-exports everything from here;
 //! the stubs are in `python/granflow/_native.pyi`.
 
+pub mod analysis;
 pub mod calibrate;
 pub mod collision;
 pub mod errors;
@@ -38,5 +39,12 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(helpers::ramirez_series, m)?)?;
     m.add_function(wrap_pyfunction!(helpers::bridges_ice, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(analysis::block_average, m)?)?;
+    m.add_function(wrap_pyfunction!(analysis::mser5, m)?)?;
+    m.add_function(wrap_pyfunction!(analysis::steady_stress, m)?)?;
+    m.add(
+        "STOP_MIN_STEADY_SAMPLES",
+        granflow_core::measure::STOP_MIN_STEADY_SAMPLES,
+    )?;
     Ok(())
 }

@@ -1,4 +1,4 @@
-"""Command line: ``python -m granflow.reproduce {collisions,validation,shear,dt,paper} [--out DIR]``."""
+"""Command line: ``python -m granflow.reproduce {collisions,validation,shear,dt,paper,run-length} [--out DIR]``."""
 
 import argparse
 import sys
@@ -19,6 +19,9 @@ def main(argv=None) -> int:
     pap.add_argument("--out", default="docs", help="output folder (default: docs)")
     dts = sub.add_parser("dt", help="bulk speed against error of the time step")
     dts.add_argument("--out", default="docs", help="output folder (default: docs)")
+    rl = sub.add_parser("run-length", help="savings of run.target_relative_error, replayed on a sweep's series")
+    rl.add_argument("--sweep", required=True, help="output folder of granflow sweep (with results.json and cases/)")
+    rl.add_argument("--out", default="docs", help="output folder (default: docs)")
     args = parser.parse_args(argv)
     if args.what == "collisions":
         from . import collisions
@@ -40,6 +43,10 @@ def main(argv=None) -> int:
         from . import dt_study
 
         dt_study.write_all(args.out)
+    elif args.what == "run-length":
+        from . import run_length
+
+        print(run_length.write_all(args.sweep, args.out))
     return 0
 
 
