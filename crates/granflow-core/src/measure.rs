@@ -471,7 +471,7 @@ mod tests {
         assert!((ar1_mean_variance(50.0, 1.0) - 1.0).abs() < 1e-9);
         assert!((ar1_mean_variance(1e7, 8.0) - 1.0).abs() < 1e-5);
         // Long series: 2T / b (the integrated correlation time).
-        let t = 20.0;
+        let t: f64 = 20.0;
         let r = (-1.0 / t).exp();
         let b = 1e6;
         assert!((ar1_mean_variance(t, b) * b / ((1.0 + r) / (1.0 - r)) - 1.0).abs() < 1e-3);
