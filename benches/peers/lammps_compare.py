@@ -10,9 +10,9 @@ For every law and every point (phi, S) of the grid it
     shear rate and number of steps (`fix deform ... xy erate GDOT remap v`);
  3. prints the throughput (particle-steps/s, loop time only in both codes),
     their ratio (with --repeat R: the fastest of R runs of each code), and
-    the relative differences (granflow - LAMMPS) / |LAMMPS|
-    of tau*_xy, tau*_yy and the coordination number averaged over the
-    samples with strain > --avg-from.
+    the relative differences (granflow - LAMMPS) / |LAMMPS| of tau*_xy,
+    tau*_yy and the coordination number averaged over the samples with
+    strain > --avg-from (see "Sampling" below).
 
 Usage (from the repository root, after
 `CARGO_TARGET_DIR=/work/target-perf cargo build --release -p granflow-benches`):
@@ -21,6 +21,7 @@ Usage (from the repository root, after
     python3 benches/peers/lammps_compare.py --law hertz-half --phi 0.6 --s 0.01
     python3 benches/peers/lammps_compare.py --law hertz-quarter --mono      # exact Hertz mapping
     python3 benches/peers/lammps_compare.py --check-laws                    # verify the mapping
+    python3 benches/peers/lammps_compare.py --check-trajectory --law hertz-half --types 0
     python3 benches/peers/lammps_compare.py --report out.json > table.md    # markdown tables
 
 Mapping of the paper's laws (normal force only, tension allowed: LAMMPS
@@ -55,6 +56,30 @@ m = m_i m_j / (m_i + m_j), delta the overlap, a = sqrt(R delta)):
   --mono: every grain of diameter D) and `--types 0` (one atom type per
   grain, N (N + 1) / 2 pair_coeff lines: slow to read, and LAMMPS then
   runs with N types, so its throughput is not representative) map exactly.
+
+Sampling. granflow averages the contact stress and the contact count over
+every step between two samples (every 100 steps) and takes the kinetic
+stress of the sample step. `--lammps-sampling both` (default) runs LAMMPS
+twice: a "snapshot" run (pressure and contact/atom of every 100th step only:
+the cheapest LAMMPS run, used for the throughput and the ratio) and a
+"window" run with granflow's estimator (virial and contact/atom every step,
+averaged by fix ave/time; ~25 % slower; its ratio is "ratio_window" in the
+JSON), from which the differences of tau*_xy, tau*_yy and Z are computed.
+Comparing snapshots with window averages biases short runs that start in a
+transient (-12 % on tau*_yy after 300 steps at phi 0.6, S 0.01).
+
+Lees-Edwards timing. `fix deform` changes the box at the end of a step, so
+the forces of step n use the tilt of step n-1 (checked: to 1e-13 N), i.e.
+the images across y lag by gdot L_y dt (0.003 D per step at S = 0.01, 0.1 D
+at S = 10^-0.5); the velocity offset of the ghosts is right. This is a
+constant shift of the Lees-Edwards origin (harmless in a steady state) but
+perturbs the common start. `--tilt-lead` (default) starts LAMMPS with the
+tilt gdot L_y dt, which makes the offsets of every step n >= 1 exact; only
+the setup force of step 0 then sees gdot L_y dt too much (one half kick).
+`--check-trajectory` prints the largest position and velocity differences
+after 1-1000 steps with and without it; `--check-laws` the force of two
+grains of different radii (overlap 2e-4 m, closing and opening velocities,
+attractive force included) in LAMMPS against the paper law.
 
 The linear law and beta = 1/4 at S = 10^-0.5 and high phi reach overlaps
 above R/2, where granflow-perf stops by default: this script passes
@@ -196,12 +221,14 @@ def retype(src, dst, ntypes):
 
 # ---------------------------------------------------------------- the two codes
 
-def granflow(exe, law, phi, s, a, data):
+def granflow(exe, law, phi, s, a, data, final=None):
     cmd = [exe, "--law", law, "--phi", str(phi), "--s", str(s), "--steps", str(a.steps),
            "--threads", str(a.threads), "--skin", str(a.skin), "--avg-from-strain", str(a.avg_from),
            "--side", str(a.side), "--max-overlap", str(a.max_overlap), "--export-lammps", data]
     if a.mono:
         cmd.append("--mono")
+    if final:
+        cmd += ["--export-final", final]
     if a.repeat > 1:
         cmd += ["--repeat", str(a.repeat)]
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -213,7 +240,7 @@ def granflow(exe, law, phi, s, a, data):
     return best
 
 
-def lammps(lmp, data, coeffs, g, a, workdir):
+def lammps(lmp, data, coeffs, g, a, workdir, sampling, final=None):
     out = os.path.join(workdir, "avg.txt")
     screen = os.path.join(workdir, "screen.txt")
     every = 100
@@ -222,8 +249,8 @@ def lammps(lmp, data, coeffs, g, a, workdir):
             "-screen", screen, "-var", "data", data, "-var", "coeffs", coeffs,
             "-var", "gdot", repr(g["shear_rate_per_s"]), "-var", "dt", repr(g["dt"]),
             "-var", "steps", str(a.steps), "-var", "skin", repr(a.lammps_skin * d),
-            "-var", "every", str(every), "-var", "avgevery", str(1 if a.lammps_sampling == "window" else every),
-            "-var", "out", out]
+            "-var", "every", str(every), "-var", "avgevery", str(1 if sampling == "window" else every),
+            "-var", "out", out, "-var", "final", final or "none", "-var", "dumpfinal", "1" if final else "0"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     p = subprocess.run(args, env=env, cwd=workdir, capture_output=True, text=True)
     text = open(screen).read() if os.path.exists(screen) else ""
@@ -234,13 +261,14 @@ def lammps(lmp, data, coeffs, g, a, workdir):
     loop, nat = float(m.group(1)), int(m.group(4))
     read = lambda fn: [tuple(float(x) for x in l.split()) for l in open(fn) if not l.startswith("#")]
     # rows: step, P_yy, P_xy (kinetic + contact), contact count
-    rows = [(k[0], k[1] + v[1], k[2] + v[2], v[3]) for k, v in zip(read(out + ".ke"), read(out + ".virial"))]
+    kin = {r[0]: r for r in read(out + ".ke")}
+    rows = [(v[0], kin[v[0]][1] + v[1], kin[v[0]][2] + v[2], v[3]) for v in read(out + ".virial") if v[0] in kin]
     gdot, dt = g["shear_rate_per_s"], g["dt"]
     scale = 1.0 / (g["density"] * d * d * gdot * gdot)
     tail = [r for r in rows if r[0] * dt * gdot > a.avg_from] or rows
     mean = lambda k: sum(r[k] for r in tail) / len(tail)
     return {
-        "engine": "lammps", "n_particles": nat, "steps": a.steps, "loop_seconds": loop,
+        "engine": "lammps", "sampling": sampling, "n_particles": nat, "steps": a.steps, "loop_seconds": loop,
         "particle_steps_per_second": nat * a.steps / loop,
         "tau_yy": mean(1) * scale, "tau_xy": -mean(2) * scale,
         "coordination": mean(3) / nat, "avg_samples": len(tail),
@@ -251,6 +279,16 @@ def rel(a, b):
     return (a - b) / abs(b) if b else float("nan")
 
 
+def lead_tilt(path, g):
+    """Start the LAMMPS box with the tilt of step 1 (see --tilt-lead)."""
+    text = open(path).read()
+    ly = float(re.search(r"^0 (\S+) ylo yhi$", text, re.M).group(1))
+    tilt = g["shear_rate_per_s"] * ly * g["dt"]
+    assert "\n0 0 0 xy xz yz\n" in text
+    with open(path, "w") as f:
+        f.write(text.replace("\n0 0 0 xy xz yz\n", f"\n{tilt!r} 0 0 xy xz yz\n"))
+
+
 def one_point(lmp, law, phi, s, a, work):
     data = os.path.join(work, "initial.data")
     typed = os.path.join(work, "typed.data")
@@ -259,17 +297,27 @@ def one_point(lmp, law, phi, s, a, work):
     g = granflow(a.exe, law, phi, s, a, data)
     classes, bound = retype(data, typed, 1 if law == "linear" else a.types)
     lines, err = pair_coeffs(law, g["law_k"], g["law_c"], g["law_beta"], classes, g["density"])
+    if a.tilt_lead:
+        lead_tilt(typed, g)
     err["class_width_over_d"] = bound
     err["types"] = len(classes)
     with open(coeffs, "w") as f:
         f.write("\n".join(lines) + "\n")
     t1 = time.time()
-    runs = [lammps(lmp, typed, coeffs, g, a, work) for _ in range(a.repeat)]
-    l = max(runs, key=lambda r: r["particle_steps_per_second"])
-    l["all_particle_steps_per_second"] = [r["particle_steps_per_second"] for r in runs]
+    best = {}
+    for mode in (["snapshot", "window"] if a.lammps_sampling == "both" else [a.lammps_sampling]):
+        runs = [lammps(lmp, typed, coeffs, g, a, work, mode) for _ in range(a.repeat)]
+        best[mode] = max(runs, key=lambda r: r["particle_steps_per_second"])
+        best[mode]["all_particle_steps_per_second"] = [r["particle_steps_per_second"] for r in runs]
     t2 = time.time()
-    return {"law": law, "phi": phi, "s": s, "granflow": g, "lammps": l, "mapping_error": err,
-            "ratio": g["particle_steps_per_second"] / l["particle_steps_per_second"],
+    # throughput: the cheapest LAMMPS run; results: the estimator of granflow when run
+    speed = best.get("snapshot", best.get("window"))
+    l = best.get("window", speed)
+    return {"law": law, "phi": phi, "s": s, "granflow": g, "lammps": speed, "lammps_window": best.get("window"),
+            "mapping_error": err,
+            "ratio": g["particle_steps_per_second"] / speed["particle_steps_per_second"],
+            "ratio_window": (g["particle_steps_per_second"] / best["window"]["particle_steps_per_second"]
+                             if "window" in best else None),
             "d_tau_xy": rel(g["tau_xy"], l["tau_xy"]), "d_tau_yy": rel(g["tau_yy"], l["tau_yy"]),
             "d_coordination": rel(g["coordination"], l["coordination"]),
             "granflow_process_seconds": t1 - t0, "lammps_process_seconds": t2 - t1}
@@ -315,6 +363,45 @@ def check_laws(lmp, exe):
     return worst
 
 
+def check_trajectory(lmp, a):
+    """Both codes from the same state for 1, 10, 100, 1000 steps: largest
+    position and velocity differences (granflow-perf --export-final against
+    LAMMPS write_dump), with and without --tilt-lead."""
+    law = LAWS[0] if a.law == "all" else a.law
+    with tempfile.TemporaryDirectory() as work:
+        data, typed, coeffs = (os.path.join(work, f) for f in ("initial.data", "typed.data", "coeffs.lmp"))
+        gf, lf = os.path.join(work, "gf.txt"), os.path.join(work, "lmp.txt")
+        for lead in (False, True):
+            for n in (1, 10, 100, 1000):
+                a.steps = n
+                g = granflow(a.exe, law, a.phi, a.s, a, data, final=gf)
+                classes, _ = retype(data, typed, 1 if law == "linear" else a.types)
+                lines, _ = pair_coeffs(law, g["law_k"], g["law_c"], g["law_beta"], classes, g["density"])
+                open(coeffs, "w").write("\n".join(lines) + "\n")
+                if lead:
+                    lead_tilt(typed, g)
+                lammps(lmp, typed, coeffs, g, a, work, "snapshot", final=lf)
+                x = {int(l.split()[0]): [float(v) for v in l.split()[1:]] for l in open(gf)}
+                y = {}
+                for l in open(lf):
+                    p = l.split()
+                    if len(p) == 7 and p[0].isdigit():
+                        y[int(p[0])] = [float(v) for v in p[1:]]
+                box = float(re.search(r"^0 (\S+) xlo xhi$", open(data).read(), re.M).group(1))
+                dx, dv, skipped = 0.0, 0.0, 0
+                for i, u in x.items():
+                    d = [u[k] - y[i][k] for k in range(3)]
+                    d = [t - box * round(t / box) for t in d]
+                    if abs(u[1] - y[i][1]) > 0.5 * box:   # crossed y in one code only
+                        skipped += 1
+                        continue
+                    dx = max(dx, max(abs(t) for t in d))
+                    dv = max(dv, max(abs(u[k] - y[i][k]) for k in range(3, 6)))
+                v0 = g["shear_rate_per_s"] * g["mean_diameter"]
+                print(f"{law} tilt lead {'on ' if lead else 'off'} {n:5d} steps: max |dx| = {dx / g['mean_diameter']:.2e} D, "
+                      f"max |dv| = {dv / v0:.2e} gdot D ({skipped} grains crossed y in one code only)", flush=True)
+
+
 def report(files):
     res = []
     for fn in files:
@@ -325,23 +412,29 @@ def report(files):
         if not rows:
             continue
         print(f"\n### {law}\n")
-        print("| phi | S | N | granflow (M/s) | LAMMPS (M/s) | ratio | Δtau*_xy | Δtau*_yy | ΔZ |")
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("| phi | S | N | granflow (M/s) | LAMMPS (M/s) | ratio | ratio vs window run | Δtau*_xy | Δtau*_yy | ΔZ |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         ratios = []
         for r in sorted(rows, key=lambda r: (r["phi"], r["s"])):
             s = S_NAMES.get(r["s"], f"{r['s']:.3g}")
             if "error" in r:
-                print(f"| {r['phi']:.2f} | {s} | — | — | — | — | {r['error']} | | |")
+                print(f"| {r['phi']:.2f} | {s} | — | — | — | — | — | {r['error']} | | |")
                 continue
             g, l = r["granflow"], r["lammps"]
             ratios.append(r["ratio"])
             print(f"| {r['phi']:.2f} | {s} | {g['n_particles']} | {g['particle_steps_per_second'] / 1e6:.2f} | "
-                  f"{l['particle_steps_per_second'] / 1e6:.2f} | {r['ratio']:.2f} | {100 * r['d_tau_xy']:+.1f} % | "
-                  f"{100 * r['d_tau_yy']:+.1f} % | {100 * r['d_coordination']:+.1f} % |")
+                  f"{l['particle_steps_per_second'] / 1e6:.2f} | {r['ratio']:.2f} | "
+                  f"{'—' if r.get('ratio_window') is None else format(r['ratio_window'], '.2f')} | "
+                  f"{100 * r['d_tau_xy']:+.2f} % | "
+                  f"{100 * r['d_tau_yy']:+.2f} % | {100 * r['d_coordination']:+.2f} % |")
         if ratios:
             hit = sum(x >= 5.0 for x in ratios)
             print(f"\nratio min / median / max: {min(ratios):.2f} / {statistics.median(ratios):.2f} / "
                   f"{max(ratios):.2f} over {len(ratios)} points; >= 5x at {hit} of {len(ratios)}.")
+            rw = [r["ratio_window"] for r in rows if r.get("ratio_window")]
+            if rw:
+                print(f"Against the window run: {min(rw):.2f} / {statistics.median(rw):.2f} / {max(rw):.2f}; "
+                      f">= 5x at {sum(x >= 5.0 for x in rw)} of {len(rw)}.")
             e = [r["mapping_error"] for r in rows if "mapping_error" in r]
             if e and law != "linear":
                 print(f"Mapping error (largest over the points): kn {100 * max(x['kn'] for x in e):.2f} %, "
@@ -369,11 +462,18 @@ def main():
                     help="granflow-perf --max-overlap (fraction of the smaller radius, <= 1)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="run each code this many times per point and keep the fastest (same results)")
-    ap.add_argument("--lammps-sampling", choices=["window", "snapshot"], default="window",
-                    help="window: contact stress and contacts averaged over every step between samples, "
-                    "like granflow (LAMMPS then evaluates them every step); snapshot: every 100th step only")
+    ap.add_argument("--lammps-sampling", choices=["both", "window", "snapshot"], default="both",
+                    help="window: contact stress and contact count averaged over every step between samples "
+                    "(granflow's estimator; LAMMPS then evaluates them every step, ~25%% slower); snapshot: "
+                    "values of every 100th step only; both (default): throughput from a snapshot run, "
+                    "stresses and Z from a window run")
+    ap.add_argument("--tilt-lead", action=argparse.BooleanOptionalAction, default=True,
+                    help="start LAMMPS with the box tilt of step 1 (fix deform changes the box at the end "
+                    "of a step, so the forces of step n see the tilt of step n-1)")
     ap.add_argument("--tune-skin", action="store_true", help="LAMMPS and granflow at skins 0.1-0.4 D")
     ap.add_argument("--check-laws", action="store_true", help="two-grain force check of the mapping, then exit")
+    ap.add_argument("--check-trajectory", action="store_true",
+                    help="position/velocity differences after 1-1000 steps at --phi/--s, then exit")
     ap.add_argument("--report", nargs="+", metavar="JSON", help="print markdown tables of --json files, then exit")
     ap.add_argument("--exe", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")),
                                                   "release", "granflow-perf"))
@@ -385,6 +485,9 @@ def main():
     lmp = ensure_lammps()
     if a.check_laws:
         sys.exit(0 if check_laws(lmp, a.exe) < 1e-9 else 1)
+    if a.check_trajectory:
+        check_trajectory(lmp, a)
+        return
     laws = LAWS if a.law == "all" else [a.law]
     points = [(p, s) for p in PHIS for s in SS] if a.grid == "paper" else [(a.phi, a.s)]
     results = []
@@ -399,7 +502,7 @@ def main():
             return
         for law in laws:
             print(f"law {law}, {a.steps} steps" + (", monodisperse" if a.mono else ""))
-            print(f"{'phi':>5} {'S':>8} {'N':>5} {'granflow':>10} {'lammps':>10} {'ratio':>6} "
+            print(f"{'phi':>5} {'S':>8} {'N':>5} {'granflow':>10} {'lammps':>10} {'ratio':>6} {'r(win)':>6} "
                   f"{'d tau_xy':>9} {'d tau_yy':>9} {'d Z':>8} {'map kn':>7} {'map C':>7}", flush=True)
             for phi, s in points:
                 try:
@@ -410,7 +513,8 @@ def main():
                 else:
                     g, l, m = r["granflow"], r["lammps"], r["mapping_error"]
                     print(f"{phi:5.2f} {s:8.2e} {g['n_particles']:5d} {g['particle_steps_per_second']:10.3e} "
-                          f"{l['particle_steps_per_second']:10.3e} {r['ratio']:6.2f} {r['d_tau_xy']:+9.3f} "
+                          f"{l['particle_steps_per_second']:10.3e} {r['ratio']:6.2f} {r['ratio_window'] or math.nan:6.2f} "
+                          f"{r['d_tau_xy']:+9.3f} "
                           f"{r['d_tau_yy']:+9.3f} {r['d_coordination']:+8.3f} {m['kn']:7.1e} {m['damping']:7.1e}",
                           flush=True)
                     results.append(r)
