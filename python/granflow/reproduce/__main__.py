@@ -17,6 +17,7 @@ def main(argv=None) -> int:
     pap = sub.add_parser("paper", help="docs/ji-shen-2006.md: the paper's statements tested on a sweep's results")
     pap.add_argument("--results", required=True, help="results.json of granflow sweep")
     pap.add_argument("--out", default="docs", help="output folder (default: docs)")
+    pap.add_argument("--cost-note", default="", help="a sentence on the sweep's wall time, added after the cost")
     dts = sub.add_parser("dt", help="bulk speed against error of the time step")
     dts.add_argument("--out", default="docs", help="output folder (default: docs)")
     rl = sub.add_parser("run-length", help="savings of run.target_relative_error, replayed on a sweep's series")
@@ -38,7 +39,7 @@ def main(argv=None) -> int:
     elif args.what == "paper":
         from . import paper
 
-        print(paper.write_page(args.results, args.out))
+        print(paper.write_page(args.results, args.out, args.cost_note))
     elif args.what == "dt":
         from . import dt_study
 

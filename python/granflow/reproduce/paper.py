@@ -53,7 +53,7 @@ def fmt(v, spec=".3g") -> str:
     return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
 
-def write_page(results: str, out: str) -> str:
+def write_page(results: str, out: str, cost_note: str = "") -> str:
     data, points = load(results)
     phis, rates = axes(points)
     rows = list(points.values())
@@ -85,12 +85,29 @@ def write_page(results: str, out: str) -> str:
             else ""
         )
         + "Cost of the completed cases: "
-        f"{wall / 3600:.2f} CPU hours (one core per case), {psteps:.3g} particle-steps.",
+        f"{wall / 3600:.2f} CPU hours (one core per case), {psteps:.3g} particle-steps."
+        + (f" {cost_note}" if cost_note else ""),
         "",
     ]
+    deep = [r for r in done if float(r.get("max_overlap_over_d") or 0) > 0.25]
+    if deep:
+        worst = max(deep, key=lambda r: float(r["max_overlap_over_d"]))
+        L += [
+            f"In {len(deep)} cases the largest overlap of a sample interval passes half a "
+            "mean radius (0.25 D), which the engine's default safety limit would stop; the "
+            "sweep raises the limit to the full radius (`run.max_overlap_over_radius = 1` in "
+            "`configs/ji-shen-2006/sweep.toml`), as the paper reports these points. The worst "
+            f"is {os.path.splitext(os.path.basename(worst['base']))[0]} at phi = "
+            f"{worst['flow.solid_fraction']}, S = {float(worst['flow.shear_rate']):.3g}: largest "
+            f"overlaps {float(worst['max_overlap_over_d']):.3f} D on average over the samples "
+            f"(mean overlap {float(worst['mean_overlap_over_d']):.3f} D). All are at "
+            + ", ".join(sorted({f"S = {float(r['flow.shear_rate']):.3g}" for r in deep}))
+            + ".",
+            "",
+        ]
     if failed:
         L += [
-            "Stopped cases (the engine stops when an overlap exceeds half the smaller radius):",
+            "Stopped cases (the engine stops when an overlap exceeds `run.max_overlap_over_radius` of the smaller radius, default one half):",
             "",
             "| law | phi | S | where it stopped |",
             "|---|---|---|---|",
