@@ -159,3 +159,59 @@ def test_the_shear_figures_are_drawn_from_a_results_file(tmp_path):
     # tau ratios: (1 + 0.1 k) by construction.
     assert "| 0.4 | 0.01 | 1.100 ± " in table
     assert table.count("\n| 0.") == 4
+
+
+REPLAY = """
+base = "{base}"
+name = "py-replay"
+[grid]
+"flow.solid_fraction" = [0.5, 0.6]
+"flow.shear_rate" = [0.1]
+[set]
+"run.strain" = 12.0
+"run.sample_strain" = 0.005
+"output.snapshots" = 0
+"""
+
+
+def test_run_length_replay_stops_where_the_run_itself_stops(tmp_path):
+    """The replay of run.target_relative_error on a fixed-strain sweep
+    (python -m granflow.reproduce run-length) finds the strain at which a run
+    with the target set really stops."""
+    import subprocess
+    import shutil
+
+    from granflow.reproduce import run_length
+
+    path = write_sweep(tmp_path, REPLAY)
+    out = tmp_path / "out"
+    granflow.sweep(path, out=out, jobs=2)
+    target = 0.05
+    rows = run_length.collect(str(out), [target])
+    assert len(rows) == 2
+    page = run_length.page(rows, [target], "out", granflow.STOP_MIN_STEADY_SAMPLES)
+    assert "| 5% | all laws | 2 |" in page
+    exe = shutil.which("granflow") or os.path.join(HERE, "..", "..", "target", "release", "granflow")
+    assert os.path.exists(exe), "build the CLI first: cargo build --release -p granflow-cli"
+    stopped = 0
+    for r in rows:
+        run_dir = tmp_path / f"run-{r['phi']}"
+        subprocess.run(
+            [exe, "run", BASE, "--out", str(run_dir), "--quiet",
+             "--set", f"flow.solid_fraction={r['phi']}", "--set", "flow.shear_rate=0.1",
+             "--set", "run.strain=12.0", "--set", "run.sample_strain=0.005",
+             "--set", "output.snapshots=0", "--set", f"run.target_relative_error={target}"],
+            check=True, capture_output=True,
+        )
+        with open(run_dir / "summary.json", encoding="utf-8") as f:
+            s = json.load(f)
+        stop = r["stops"][target]
+        if stop is None:
+            assert not s["stopped_at_target_error"]
+            assert s["steps"] == r["total_steps"]
+        else:
+            stopped += 1
+            assert s["stopped_at_target_error"]
+            assert s["steps"] == stop["steps"], (s["steps"], stop)
+            assert s["tau_xy"] == stop["estimate"]["tau_xy"]
+    assert stopped >= 1, "neither case reached the target: the test checks nothing"
