@@ -294,6 +294,27 @@ fn damaged_or_foreign_checkpoints_exit_2_and_change_nothing() {
         assert_eq!(before("summary.json"), summary, "summary kept");
         assert_eq!(before("run.h5"), h5, "run.h5 kept");
     }
+    // A truncated run.h5 next to a good checkpoint: the run resumes (the
+    // series come from the checkpoint) and says which snapshots it lost.
+    std::fs::write(&ckpt, &good).expect("restore the checkpoint");
+    std::fs::write(out.join("run.h5"), &h5[..h5.len() / 2]).expect("truncate run.h5");
+    let mut a = args(&out, &["--set", "run.strain=100000"]);
+    a.push("--resume");
+    let child = spawn(&a);
+    std::thread::sleep(Duration::from_millis(700));
+    Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    let o = child.wait_with_output().expect("exits");
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("warning: cannot read the snapshots of ")
+            && stderr(&o).contains("the resumed run.h5 lacks the snapshots before step"),
+        "{}",
+        stderr(&o)
+    );
+    hdf5::File::open(out.join("run.h5")).expect("a whole run.h5 again");
     let o = granflow(&[
         "run",
         case_str(),
