@@ -634,6 +634,9 @@ fn sigterm_and_sigint_save_the_measurements_and_exit_130() {
         assert!(n > 0);
         assert!(!partial.exists());
         // ... and the full state was saved for --resume.
-        assert!(out.join("checkpoint.gfck").exists(), "{signal}: no checkpoint");
+        assert!(
+            out.join("checkpoint.gfck").exists(),
+            "{signal}: no checkpoint"
+        );
     }
 }

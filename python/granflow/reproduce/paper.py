@@ -151,10 +151,10 @@ def write_page(results: str, out: str, cost_note: str = "") -> str:
     L += [
         "",
         "For the linear and beta = 1/4 laws this agrees up to S = 10^-1.5 (changes of a few "
-        "per cent); at S = 0.1 their stresses have already fallen by 20-40%, so the departure "
-        "starts a little below the paper's S = 0.1. The beta = 1/2 law does not follow the "
-        "statement: its tau* falls steadily from the lowest S on (by about 15% per half "
-        "decade of S), "
+        "per cent); at S = 0.1 their stresses have already fallen by 20-40% (and by 45-80% at "
+        "S = 10^-0.5), so the departure starts a little below the paper's S = 0.1. The beta = 1/2 "
+        "law does not follow the statement: its tau* falls steadily from the lowest S on (by "
+        "about 15% per half decade of S up to S = 0.1), "
         "because its restitution falls with the impact velocity (Eq. 5; "
         "docs/ji-shen-2006-collisions.md: from 0.94 at 1e-5 m/s to 0.41 at 10 m/s) and the "
         "impact velocities grow with S. The paper's Table 1 fixes its C at v0 = 0.6 m/s.",
@@ -176,7 +176,7 @@ def write_page(results: str, out: str, cost_note: str = "") -> str:
         "",
         "The slope turns from about 0 to strongly negative between phi = 0.55 and 0.62 for all "
         "three laws, as the paper says (\"such a transition is independent of the contact "
-        "model\"). At phi = 0.62 it is close to -1 (-0.8 to -1.0); at 0.65 it is steeper (-1.3 to -1.6), "
+        "model\"). At phi = 0.62 it is close to -1 (-0.8 to -1.1); at 0.65 it is steeper (-1.3 to -1.6), "
         "between the paper's -1 and the -2 that a rate-independent real stress (the paper's "
         "interpretation) would give.",
         "",
@@ -214,15 +214,17 @@ def write_page(results: str, out: str, cost_note: str = "") -> str:
         "Partly agrees. At phi >= 0.62 the duration falls steeply with S for every law, and "
         "the Hertz laws' durations fall with S at every phi (their binary contact time "
         "shortens with impact velocity, t_c ~ v^-1/5). For the linear law at phi = 0.4-0.55, "
-        "however, granflow finds the duration *rising* slowly with S (1.0 to 1.2 t_c at 0.4, "
-        "1.1 to 1.5 at 0.5: more multi-grain contacts as the flow gets more collisional): "
-        "nearly independent of S at 0.4 as the paper says, but not falling \"in all cases\".",
+        "however, granflow finds the duration *rising* with S up to S = 0.1 (1.00 to 1.17 t_c at "
+        "0.4, 1.01 to 1.49 at 0.5: more multi-grain contacts as the flow gets more collisional) "
+        "and falling only at S = 10^-0.5: nearly independent of S at 0.4 as the paper says, but "
+        "not falling \"in all cases\".",
         "",
         "**5. \"They do differ quantitatively, but are within the same order of magnitude.\"** "
-        "The ratios nonlinear/linear below range from about 0.8 to 1.8 for the stresses and "
+        "The ratios nonlinear/linear below range from about 0.8 to 2.3 for the stresses and "
         "0.9 to 2.4 for the coordination number: within the same order of magnitude, as stated. "
-        "The Hertz laws give 10-80% higher stresses than the linear law in dense, fast flow "
-        "(phi >= 0.6, S >= 10^-1.5), nearly the same at phi <= 0.55 and S <= 10^-2 (beta = 1/4), "
+        "The Hertz laws give 5-130% higher stresses than the linear law in dense, fast flow "
+        "(phi >= 0.6, S >= 10^-1.5; the most at phi = 0.65, S = 10^-0.5, where the soft linear "
+        "contacts overlap by up to a third of a diameter), nearly the same at phi <= 0.55 and S <= 10^-2 (beta = 1/4), "
         "and up to 2.4 times the coordination in slow dilute flow, where their contacts last "
         "longer (see 4; the Hertz binary contact time grows as the impact velocity falls).",
         "",
