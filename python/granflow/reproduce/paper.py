@@ -93,8 +93,10 @@ def write_page(results: str, out: str, cost_note: str = "") -> str:
     if deep:
         worst = max(deep, key=lambda r: float(r["max_overlap_over_d"]))
         L += [
-            f"In {len(deep)} cases the largest overlap of a sample interval passes half a "
-            "mean radius (0.25 D), which the engine's default safety limit would stop; the "
+            f"In {len(deep)} cases the largest overlap per sample interval averages more than "
+            "half a mean radius (0.25 D). The engine's default safety limit (half the smaller "
+            "radius of the pair, checked every step) stops runs at such overlaps (with it, the "
+            "linear law at every phi and beta = 1/4 at phi >= 0.55 stopped at S = 10^-0.5), so the "
             "sweep raises the limit to the full radius (`run.max_overlap_over_radius = 1` in "
             "`configs/ji-shen-2006/sweep.toml`), as the paper reports these points. The worst "
             f"is {os.path.splitext(os.path.basename(worst['base']))[0]} at phi = "
