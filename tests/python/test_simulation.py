@@ -282,7 +282,9 @@ def test_series_have_equal_lengths_and_finite_stresses():
 
 def test_shear_stress_is_positive_and_the_summary_agrees_with_the_series():
     s = granflow.Simulation(case(**{"box.size_in_diameters": [5, 5, 5]}))
-    s.run(0.3)
+    # 300 samples: enough correlation times for a meaningful error bar (30
+    # samples of a 0.3 strain run give an error as large as the mean).
+    s.run(3.0)
     series = s.series()
     summary = s.summary()
     assert series["tau_xy"][-10:].mean() > 0.0

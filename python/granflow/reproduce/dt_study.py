@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from typing import Optional
 
 from .collisions import _machine
 from .validation import base_case
@@ -20,7 +21,13 @@ CASES = [
     # (label, phi, S, strain)
     ("dilute", 0.4, 0.01, 30.0),
     ("dense", 0.62, 0.01, 15.0),
+    # At S = 0.1 a unit of strain takes 10 times fewer steps: long enough
+    # runs to resolve changes of 1 % (standard errors ~0.3 %).
+    ("dilute, fast", 0.4, 0.1, 200.0),
+    ("dense, fast", 0.62, 0.1, 200.0),
 ]
+# Largest change against the finest dt that a recommended dt may cause.
+TOLERANCE = 0.01
 KEYS = ["tau_xy", "tau_yy", "coordination"]
 
 
@@ -81,6 +88,31 @@ def resolution(data: dict) -> float:
     return bands[len(bands) // 2] if bands else float("nan")
 
 
+def recommendation(data: dict) -> tuple[dict, Optional[int]]:
+    """Per case, the smallest N whose changes against N = 200 are all below
+    TOLERANCE with the 2-sigma band included (|change| + band < TOLERANCE),
+    or None (not shown by the data); and the largest of those N: the
+    cheapest dt shown to qualify in every case that shows one."""
+    per = {}
+    for label, *_ in CASES:
+        ref = data[(label, FRACTIONS[-1])]
+        per[label] = None
+        for n in FRACTIONS[:-1]:
+            r = data[(label, n)]
+            if "error" in r:
+                continue
+            worst = max(
+                abs(r[k]["mean"] - ref[k]["mean"]) / abs(ref[k]["mean"])
+                + 2 * math.hypot(r[k]["std_err"], ref[k]["std_err"]) / abs(ref[k]["mean"])
+                for k in KEYS
+            )
+            if worst < TOLERANCE:
+                per[label] = n
+                break
+    found = [n for n in per.values() if n is not None]
+    return per, (max(found) if found else None)
+
+
 def write_all(out: str) -> None:
     data = study()
     resolved = resolved_changes(data)
@@ -128,14 +160,40 @@ def write_all(out: str) -> None:
         + ("; ".join(resolved) if resolved else "none")
         + ".",
         "",
-        "So no dt from t_c/10 to t_c/200 changes the stresses or the coordination by more "
-        "than this resolution, apart from the cases listed. That is not yet the 1% "
-        "recommendation the performance issue asks for: the resolution is coarser than 1%, "
-        "and the binary-collision study (docs/collision-speed-vs-error.md) shows that the "
-        "restitution of the linear law is off by about 4/N (0.8% at N = 50, 2% at N = 20), "
-        "which in a collisional flow shifts the dissipation 1 - e^2 by about twice that. "
-        "Longer runs (the error falls as 1/sqrt(strain)) are needed before a dt cheaper "
-        "than the paper's t_c/50 can be recommended; until then t_c/50 stays the default.",
+    ]
+    per, n_rec = recommendation(data)
+    L += [
+        f"## Recommendation at {TOLERANCE:.0%}",
+        "",
+        f"A dt qualifies for a case when every change against N = 200, widened by its "
+        f"2-sigma band, stays below {TOLERANCE:.0%} (so the bound is proved by the data, "
+        "not just unresolved):",
+        "",
+        "| case | cheapest qualifying N = t_c/dt |",
+        "|---|---|",
+    ]
+    for label, *_ in CASES:
+        L.append(f"| {label} | {per[label] if per[label] is not None else 'none shown (the runs do not resolve 1 %)'} |")
+    L += [""]
+    if n_rec is not None:
+        L += [
+            f"**Recommended: dt = t_c/{n_rec}**, `run.dt = {{ contact_time_fraction = {n_rec} }}`: "
+            f"in every case that resolves 1 % it keeps tau*_xy, tau*_yy and the coordination "
+            f"within {TOLERANCE:.0%} of dt = t_c/200 (bands included), at {n_rec / 50:.2f} times "
+            "the cost of the paper's t_c/50. Cases that do not resolve 1 % neither confirm nor "
+            "contradict it; the paper's t_c/50 stays the default of the shipped cases.",
+            "",
+        ]
+    else:
+        L += [
+            "No single dt qualifies in every case (some case does not resolve 1 %): "
+            "the paper's t_c/50 stays the default.",
+            "",
+        ]
+    L += [
+        "For reference, the binary-collision study (docs/collision-speed-vs-error.md) "
+        "gives the restitution of the linear law off by about 4/N (0.8 % at N = 50, 2 % at "
+        "N = 20).",
         "",
     ]
     with open(os.path.join(out, "dt-study.md"), "w") as f:
