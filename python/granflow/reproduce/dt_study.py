@@ -36,6 +36,9 @@ def run_point(phi: float, s: float, strain: float, n: int) -> dict:
 
     case = base_case(phi, s, strain)
     case["run"]["dt"] = {"contact_time_fraction": n}
+    # As in the paper's sweep: long dense runs at S = 0.1 meet rare overlaps
+    # above half a radius with the soft linear law.
+    case["run"]["max_overlap_over_radius"] = 1.0
     t0 = time.perf_counter()
     sim = granflow.Simulation.from_dict(case)
     sim.run()
@@ -60,6 +63,8 @@ def resolved_changes(data: dict) -> list[str]:
     found = []
     for label, *_ in CASES:
         ref = data[(label, FRACTIONS[-1])]
+        if "error" in ref:
+            continue
         for n in FRACTIONS[:-1]:
             r = data[(label, n)]
             if "error" in r:
@@ -78,6 +83,8 @@ def resolution(data: dict) -> float:
     bands = []
     for label, *_ in CASES:
         ref = data[(label, FRACTIONS[-1])]
+        if "error" in ref:
+            continue
         for n in FRACTIONS[:-1]:
             r = data[(label, n)]
             if "error" in r:
@@ -88,29 +95,34 @@ def resolution(data: dict) -> float:
     return bands[len(bands) // 2] if bands else float("nan")
 
 
-def recommendation(data: dict) -> tuple[dict, Optional[int]]:
-    """Per case, the smallest N whose changes against N = 200 are all below
-    TOLERANCE with the 2-sigma band included (|change| + band < TOLERANCE),
-    or None (not shown by the data); and the largest of those N: the
-    cheapest dt shown to qualify in every case that shows one."""
-    per = {}
+def verdicts(data: dict) -> dict:
+    """Per (case, N < 200): "within" when every change against N = 200 is
+    below TOLERANCE even widened by its 2-sigma band, "outside" when some
+    change exceeds TOLERANCE even narrowed by it, else "undecided"."""
+    out = {}
     for label, *_ in CASES:
         ref = data[(label, FRACTIONS[-1])]
-        per[label] = None
         for n in FRACTIONS[:-1]:
             r = data[(label, n)]
-            if "error" in r:
+            if "error" in ref or "error" in r:
+                out[(label, n)] = "failed"
                 continue
-            worst = max(
-                abs(r[k]["mean"] - ref[k]["mean"]) / abs(ref[k]["mean"])
-                + 2 * math.hypot(r[k]["std_err"], ref[k]["std_err"]) / abs(ref[k]["mean"])
-                for k in KEYS
-            )
-            if worst < TOLERANCE:
-                per[label] = n
-                break
-    found = [n for n in per.values() if n is not None]
-    return per, (max(found) if found else None)
+            hi, lo = 0.0, 0.0
+            for k in KEYS:
+                d = abs(r[k]["mean"] - ref[k]["mean"]) / abs(ref[k]["mean"])
+                band = 2 * math.hypot(r[k]["std_err"], ref[k]["std_err"]) / abs(ref[k]["mean"])
+                hi, lo = max(hi, d + band), max(lo, d - band)
+            out[(label, n)] = "outside" if lo > TOLERANCE else "within" if hi < TOLERANCE else "undecided"
+    return out
+
+
+def recommendation(data: dict) -> Optional[int]:
+    """The cheapest N shown "within" in every case, or None."""
+    v = verdicts(data)
+    for n in FRACTIONS[:-1]:
+        if all(v[(label, n)] == "within" for label, *_ in CASES):
+            return n
+    return None
 
 
 def write_all(out: str) -> None:
@@ -138,6 +150,9 @@ def write_all(out: str) -> None:
             "| N = t_c/dt | " + " | ".join(f"{k} (change vs N=200)" for k in KEYS) + " | steps | wall (s) | particle-steps/s |",
             "|---|" + "---|" * (len(KEYS) + 3),
         ]
+        if "error" in ref:
+            L += [f"The reference run (N = {FRACTIONS[-1]}) failed: {ref['error'][:200]}", ""]
+            continue
         for n in FRACTIONS:
             r = data[(label, n)]
             if "error" in r:
@@ -161,33 +176,46 @@ def write_all(out: str) -> None:
         + ".",
         "",
     ]
-    per, n_rec = recommendation(data)
+    v = verdicts(data)
+    n_rec = recommendation(data)
     L += [
         f"## Recommendation at {TOLERANCE:.0%}",
         "",
-        f"A dt qualifies for a case when every change against N = 200, widened by its "
-        f"2-sigma band, stays below {TOLERANCE:.0%} (so the bound is proved by the data, "
-        "not just unresolved):",
+        f"Per case and dt: **within** when every change against N = 200 stays below "
+        f"{TOLERANCE:.0%} even widened by its 2-sigma band (shown by the data), **outside** "
+        f"when some change exceeds {TOLERANCE:.0%} even narrowed by it, **undecided** otherwise "
+        "(the run lengths do not resolve it).",
         "",
-        "| case | cheapest qualifying N = t_c/dt |",
-        "|---|---|",
+        "| case | " + " | ".join(f"N = {n}" for n in FRACTIONS[:-1]) + " |",
+        "|---|" + "---|" * (len(FRACTIONS) - 1),
     ]
     for label, *_ in CASES:
-        L.append(f"| {label} | {per[label] if per[label] is not None else 'none shown (the runs do not resolve 1 %)'} |")
+        L.append(f"| {label} | " + " | ".join(v[(label, n)] for n in FRACTIONS[:-1]) + " |")
     L += [""]
     if n_rec is not None:
         L += [
-            f"**Recommended: dt = t_c/{n_rec}**, `run.dt = {{ contact_time_fraction = {n_rec} }}`: "
-            f"in every case that resolves 1 % it keeps tau*_xy, tau*_yy and the coordination "
-            f"within {TOLERANCE:.0%} of dt = t_c/200 (bands included), at {n_rec / 50:.2f} times "
-            "the cost of the paper's t_c/50. Cases that do not resolve 1 % neither confirm nor "
-            "contradict it; the paper's t_c/50 stays the default of the shipped cases.",
+            f"**Recommended: dt = t_c/{n_rec}** (`run.dt = {{ contact_time_fraction = {n_rec} }}`), "
+            f"within {TOLERANCE:.0%} of t_c/200 in every case, at {n_rec / 50:.2f} times the cost "
+            "of the paper's t_c/50.",
             "",
         ]
     else:
+        outside = sorted({n for (label, n), x in v.items() if x == "outside"})
+        within = {label: [n for n in FRACTIONS[:-1] if v[(label, n)] == "within"] for label, *_ in CASES}
         L += [
-            "No single dt qualifies in every case (some case does not resolve 1 %): "
-            "the paper's t_c/50 stays the default.",
+            f"**No dt cheaper than the finest is shown within {TOLERANCE:.0%} in every case, so "
+            "no cheaper dt is recommended in general and the paper's t_c/50 stays the default.** "
+            + (
+                "Shown outside 1 %: N = " + ", ".join(map(str, outside)) + " (in the cases marked). "
+                if outside
+                else ""
+            )
+            + "Shown within 1 %: "
+            + "; ".join(
+                f"{label}: N >= {min(ns)}" if ns else f"{label}: none"
+                for label, ns in within.items()
+            )
+            + ". A case-specific dt can be chosen with `run.dt = { contact_time_fraction = N }`.",
             "",
         ]
     L += [
