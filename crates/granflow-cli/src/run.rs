@@ -360,7 +360,8 @@ fn completed_run_of(case: &Case, paths: &Paths) -> Result<bool, CliError> {
     }
 }
 
-fn remove_if_present(path: &Path) -> Result<(), CliError> {
+/// Remove `path` if it exists.
+pub(crate) fn remove_if_present(path: &Path) -> Result<(), CliError> {
     match std::fs::remove_file(path) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
@@ -399,15 +400,13 @@ pub fn run_case(
         Some(Start::Resumed(sim, snaps)) => (sim, Some(snaps)),
     };
     let run = *sim.parameters();
-    let d = run.mean_diameter;
-    let gdot = run.shear_rate_per_s;
     let mut h5 = Hdf5Writer::create(
         &paths.hdf5,
         RunInfo {
             case_name: &case.file.name,
             case_toml: &case.text,
             source: &case.source,
-            stress_scale: 1.0 / (case.file.particles.density * d * d * gdot * gdot),
+            stress_scale: sim.stress_scale(),
         },
     )?;
     // Fails (naming the shear rate) without shear; every smaller strain

@@ -30,8 +30,8 @@ use crate::error::CliError;
 use crate::output::{write_atomic, GRANFLOW_VERSION};
 use crate::progress::format_duration;
 use crate::run::{
-    dir_name, prepare_dir, run_case, thread_count, Checkpointing, PreparedCase, Report,
-    DEFAULT_CHECKPOINT_SECONDS,
+    dir_name, prepare_dir, remove_if_present, run_case, thread_count, Checkpointing, PreparedCase,
+    Report, DEFAULT_CHECKPOINT_SECONDS,
 };
 use clap::Args;
 use granflow_config::{CaseError, KNOWN_KEYS};
@@ -426,12 +426,7 @@ fn run_one(
         every: checkpoint_every,
         resume: same_case,
     };
-    let summary = dir.join("summary.json");
-    match std::fs::remove_file(&summary) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(format!("cannot remove {}: {e}", summary.display())),
-    }
+    remove_if_present(&dir.join("summary.json")).map_err(|e| e.to_string())?;
     write_atomic(&dir.join("case.toml"), &case.prepared.case.text).map_err(|e| e.to_string())?;
     let report = Report {
         progress: false,

@@ -943,6 +943,13 @@ macro_rules! with_law {
     };
 }
 
+/// Smallest and largest of the radii (m).
+fn radius_range(radius: &[f64]) -> (f64, f64) {
+    radius.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &r| {
+        (lo.min(r), hi.max(r))
+    })
+}
+
 /// A running sheared-box simulation.
 #[derive(Debug, Clone)]
 pub struct Simulation {
@@ -1000,7 +1007,7 @@ impl Simulation {
             scene::random_packing(run.box_length, &diam, d, spec.packing, &mut rng)?;
         packing.diameter_scale = scale;
         let radius: Vec<f64> = diam.iter().map(|x| 0.5 * x).collect();
-        let r_max = radius.iter().cloned().fold(0.0, f64::max);
+        let (r_min, r_max) = radius_range(&radius);
         let mut particles = Particles::new(pos, radius, spec.density);
         let domain = LeesEdwards::new(run.box_length, run.shear_rate_per_s)?;
         particles.velocity = scene::shear_velocities(
@@ -1018,11 +1025,6 @@ impl Simulation {
             &domain,
             spec.track_contact_durations,
         )?;
-        let r_min = particles
-            .radius
-            .iter()
-            .cloned()
-            .fold(f64::INFINITY, f64::min);
         let mass = particles.mass.clone();
         let inv_mass = particles.inv_mass.clone();
         let mut sim = Simulation {
@@ -1530,16 +1532,19 @@ impl Simulation {
         s
     }
 
+    /// `1 / (rho D^2 gdot^2)`: Pa to the dimensionless stress tau*.
+    pub fn stress_scale(&self) -> f64 {
+        let d = self.run.mean_diameter;
+        let g = self.run.shear_rate_per_s;
+        1.0 / (self.spec.density * d * d * g * g)
+    }
+
     /// The steady state of the dimensionless stress series so far: its start
     /// (MSER-5), the estimates of tau*_xy and tau*_yy and their correlation
     /// time; [`measure::SteadyStress::reached`] is the stopping rule of
     /// `run.target_relative_error`.
     pub fn steady_stress(&self) -> measure::SteadyStress {
-        let scale = {
-            let d = self.run.mean_diameter;
-            let g = self.run.shear_rate_per_s;
-            1.0 / (self.spec.density * d * d * g * g)
-        };
+        let scale = self.stress_scale();
         let xy: Vec<f64> = (self.samples.iter())
             .map(|s| (s.kinetic.xy + s.contact.xy) * scale)
             .collect();
@@ -1551,23 +1556,20 @@ impl Simulation {
 
     /// Steady-state summary of the time series so far (see [`Summary`]).
     pub fn summary(&self) -> Summary {
-        let scale = {
-            let d = self.run.mean_diameter;
-            let g = self.run.shear_rate_per_s;
-            1.0 / (self.spec.density * d * d * g * g)
-        };
+        let scale = self.stress_scale();
         let all = &self.samples;
         let series = |f: &dyn Fn(&Sample) -> f64, from: usize| -> Vec<f64> {
             all[from..].iter().map(f).collect()
         };
-        let start = self.steady_stress().start;
+        let stress = self.steady_stress();
+        let start = stress.start;
         let est = |f: &dyn Fn(&Sample) -> f64| measure::estimate(&series(f, start));
         let steady = &all[start.min(all.len())..];
         let kin = |c: fn(&Stress) -> f64| est(&move |s: &Sample| c(&s.kinetic) * scale);
         let con = |c: fn(&Stress) -> f64| est(&move |s: &Sample| c(&s.contact) * scale);
         let tot =
             |c: fn(&Stress) -> f64| est(&move |s: &Sample| (c(&s.kinetic) + c(&s.contact)) * scale);
-        let tau_yy = tot(|t| t.yy);
+        let tau_yy = stress.tau_yy;
         let phi = self.spec.solid_fraction;
         let inertial = {
             let i = (phi / tau_yy.mean).sqrt();
@@ -1610,7 +1612,7 @@ impl Simulation {
             tau_zz: tot(|t| t.zz),
             tau_zz_kinetic: kin(|t| t.zz),
             tau_zz_contact: con(|t| t.zz),
-            tau_xy: tot(|t| t.xy),
+            tau_xy: stress.tau_xy,
             tau_xy_kinetic: kin(|t| t.xy),
             tau_xy_contact: con(|t| t.xy),
             coordination: est(&|s| s.coordination),

@@ -363,34 +363,26 @@ impl Simulation {
     fn case_from(source: &Bound<'_, PyAny>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Case> {
         let set = overrides(set).map_err(|e| case_error(&e))?;
         if source.is_instance_of::<PyDict>() {
-            let text = dict_to_toml(source).map_err(|e| case_error(&e))?;
-            return load_case(&text, DICT_SOURCE, &set).map_err(case_err);
+            return case_of_dict(source, &set);
         }
-        let path: PathBuf = if let Ok(s) = source.cast::<PyString>() {
+        if let Ok(s) = source.cast::<PyString>() {
             let text = s.to_str()?;
             if text.contains('\n') {
                 return load_case(text, STRING_SOURCE, &set).map_err(case_err);
             }
-            PathBuf::from(text)
-        } else if is_path_like(source) {
-            source.extract()?
-        } else {
-            return Err(case_error(&key_error(
-                "Simulation",
-                "",
-                format!(
-                    "expected a path, a TOML string or a dict, not {}",
-                    type_name(source)
-                ),
-            )));
-        };
-        let text = std::fs::read_to_string(&path).map_err(|e| io_error(&path, &e))?;
-        load_case(&text, &path.display().to_string(), &set).map_err(case_err)
-    }
-
-    fn from_text(py: Python<'_>, text: &str, source: &str, set: Vec<String>) -> PyResult<Self> {
-        let case = load_case(text, source, &set).map_err(case_err)?;
-        Self::build(py, case)
+            return case_of_file(&PathBuf::from(text), &set);
+        }
+        if is_path_like(source) {
+            return case_of_file(&source.extract::<PathBuf>()?, &set);
+        }
+        Err(case_error(&key_error(
+            "Simulation",
+            "",
+            format!(
+                "expected a path, a TOML string or a dict, not {}",
+                type_name(source)
+            ),
+        )))
     }
 
     fn live(&self) -> PyResult<&CoreSimulation> {
@@ -425,12 +417,6 @@ impl Simulation {
         }
         Ok(())
     }
-
-    fn stress_scale(&self) -> f64 {
-        let d = self.inner.parameters().mean_diameter;
-        let g = self.inner.parameters().shear_rate_per_s;
-        1.0 / (self.inner.spec().density * d * d * g * g)
-    }
 }
 
 /// `json.loads(serde_json::to_string(value))`.
@@ -443,6 +429,18 @@ fn to_python<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bo
 fn vectors<'py>(py: Python<'py>, v: &[[f64; 3]]) -> PyResult<Bound<'py, PyAny>> {
     let flat: Vec<f64> = v.iter().flatten().copied().collect();
     Ok(flat.into_pyarray(py).reshape([v.len(), 3])?.into_any())
+}
+
+/// The case in the file at `path`, with `set` overrides.
+fn case_of_file(path: &std::path::Path, set: &[String]) -> PyResult<Case> {
+    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, &e))?;
+    load_case(&text, &path.display().to_string(), set).map_err(case_err)
+}
+
+/// The case of a dict with the tables of a case file, with `set` overrides.
+fn case_of_dict(case: &Bound<'_, PyAny>, set: &[String]) -> PyResult<Case> {
+    let text = dict_to_toml(case).map_err(|e| case_error(&e))?;
+    load_case(&text, DICT_SOURCE, set).map_err(case_err)
 }
 
 fn is_path_like(obj: &Bound<'_, PyAny>) -> bool {
@@ -505,8 +503,7 @@ impl Simulation {
     #[pyo3(signature = (path, *, set = None))]
     fn from_file(py: Python<'_>, path: PathBuf, set: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let set = overrides(set).map_err(|e| case_error(&e))?;
-        let text = std::fs::read_to_string(&path).map_err(|e| io_error(&path, &e))?;
-        Self::from_text(py, &text, &path.display().to_string(), set)
+        Self::build(py, case_of_file(&path, &set)?)
     }
 
     /// Build from the TOML text of a case (named `<string>` in messages).
@@ -514,7 +511,7 @@ impl Simulation {
     #[pyo3(signature = (text, *, set = None))]
     fn from_toml(py: Python<'_>, text: &str, set: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let set = overrides(set).map_err(|e| case_error(&e))?;
-        Self::from_text(py, text, STRING_SOURCE, set)
+        Self::build(py, load_case(text, STRING_SOURCE, &set).map_err(case_err)?)
     }
 
     /// Build from a dict with the structure of the TOML file (named `<dict>`
@@ -527,8 +524,7 @@ impl Simulation {
         set: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let set = overrides(set).map_err(|e| case_error(&e))?;
-        let text = dict_to_toml(case).map_err(|e| case_error(&e))?;
-        Self::from_text(py, &text, DICT_SOURCE, set)
+        Self::build(py, case_of_dict(case, &set)?)
     }
 
     /// Advance `n` steps (GIL released; Ctrl-C stops at a step boundary).
@@ -690,7 +686,7 @@ impl Simulation {
     /// the contact stress, contacts, coordination and overlaps are averages
     /// over the steps since the previous sample, as in the core's `Sample`).
     fn series<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = Series::new(self.live()?.samples(), self.stress_scale());
+        let s = Series::new(self.live()?.samples(), self.inner.stress_scale());
         let d = PyDict::new(py);
         // `step` first, then the core's columns in their order.
         for (name, v) in s.int {

@@ -55,8 +55,6 @@ def replay(case_dir: str, targets: List[float]) -> Optional[dict]:
         for k in range(1, last + 1):
             check = math.ceil(k / per_step)
             n = int(np.searchsorted(step, check, side="right"))
-            if n - granflow.mser5(xy[:n]) < granflow.STOP_MIN_STEADY_SAMPLES:
-                continue
             r = granflow.steady_stress(xy[:n], yy[:n], t)
             if r["reached"]:
                 stop = {"strain": k, "steps": check, "estimate": r}

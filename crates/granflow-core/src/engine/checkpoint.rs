@@ -296,12 +296,7 @@ impl Simulation {
         )?;
         let mut domain = LeesEdwards::new(run.box_length, run.shear_rate_per_s)?;
         domain.set_offset(offset);
-        let r_max = particles.radius.iter().cloned().fold(0.0, f64::max);
-        let r_min = particles
-            .radius
-            .iter()
-            .cloned()
-            .fold(f64::INFINITY, f64::min);
+        let (r_min, r_max) = radius_range(&particles.radius);
         let mut nl = NeighborList::new(
             n,
             r_max,
