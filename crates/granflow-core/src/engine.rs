@@ -628,20 +628,30 @@ struct PairCtx<'a, L> {
     store: bool,
 }
 
-/// Pair forces of the rows of particles `first..first + f_row.len()` of the
-/// half list: each pair's force on its first particle goes to `f_pair` and
-/// is summed, in row order, into `f_row` (module docs). `births` and
-/// `f_pair` are the slices of those rows' pairs.
+/// Listed pairs filtered per block of [`pair_rows`]: the within-reach test
+/// runs branch-free over a block, then the force loop visits only the pairs
+/// within reach (a third of the listed pairs in the paper's dense flow), so
+/// the unpredictable "touching?" branch of a fused loop disappears.
+const PAIR_BLOCK: usize = 256;
+
+/// Pair forces of the rows `rows` of the half list. `births` and `f_pair`
+/// are the slices of those rows' pairs; pairs out of reach get a zero force
+/// in `f_pair` when it is stored.
 ///
-/// With `SCATTER` (one thread) `out` is the whole force array, already
-/// holding `0 - sum_{p: i second} f_pair[p]` from the rows before (in pair
-/// order), and the row sum is added to it; otherwise `out` holds the chunk's
-/// row sums and [`particle_pass`] gathers the rest in the same order, so
-/// both give the same bits.
+/// With `SCATTER` (one thread) each force is also added to the whole force
+/// array `force`: `-F` to its second particle and `+F` to its first, in pair
+/// order. As every pair has `i < j`, particle i then sums
+/// `0 - sum_{p: i second} F_p + sum_{p: i first} F_p` with both sums in
+/// pair order: exactly what [`particle_pass`] gathers from `f_pair` on
+/// several threads (where `force` is not used), so both give the same bits.
+///
+/// Two passes per block of [`PAIR_BLOCK`] pairs: (1) the within-reach test
+/// `|r_ij| < R_i + R_j`, compacting the indices of the pairs that pass
+/// (branch-free); (2) the forces of those pairs, in pair order.
 fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
     rows: std::ops::Range<usize>,
-    out: &mut [[f64; 3]],
+    force: &mut [[f64; 3]],
     f_pair: &mut [[f64; 3]],
     births: &mut [u64],
 ) -> PairStats {
@@ -650,79 +660,101 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
     let mut w = [0.0f64; 6];
     // Largest overlap of any pair within reach (touching or clamped).
     let mut xmax = 0.0f64;
-    let all_rows = rows.clone();
-    let first = rows.start;
-    let p0 = ctx.row_start[first] as usize;
-    let base = if SCATTER { 0 } else { first };
-    for i in rows {
-        let (pa, pb) = (ctx.row_start[i] as usize, ctx.row_start[i + 1] as usize);
-        let a = ctx.xr[i];
-        let vi = ctx.vel[i];
-        let mut acc = [0.0f64; 3];
-        // Equal-length slices and an index loop: no bounds checks inside.
-        let prs = &ctx.pair[pa..pb];
-        let codes = &ctx.code[pa..pb][..prs.len()];
-        let fps = &mut f_pair[pa - p0..pb - p0][..prs.len()];
-        for k in 0..prs.len() {
-            let (j, code, fp, p) = (prs[k][1] as usize, codes[k], &mut fps[k], pa + k);
-            let s = &ctx.shift[code as usize & (IMAGE_TABLE - 1)];
-            let b = &ctx.xr[j];
+    let p0 = ctx.row_start[rows.start] as usize;
+    let p_end = ctx.row_start[rows.end] as usize;
+    if ctx.store {
+        f_pair[..p_end - p0].fill([0.0; 3]);
+    }
+    let (pair, code) = (&ctx.pair[p0..p_end], &ctx.code[p0..p_end]);
+    let code = &code[..pair.len()];
+    let mut hits = [0u32; PAIR_BLOCK];
+    let mut start = 0;
+    while start < pair.len() {
+        let end = (start + PAIR_BLOCK).min(pair.len());
+        // Pass 1: which pairs are within reach.
+        let mut n_hits = 0usize;
+        for q in start..end {
+            let [i, j] = pair[q];
+            let a = &ctx.xr[i as usize];
+            let b = &ctx.xr[j as usize];
+            let s = &ctx.shift[code[q] as usize & (IMAGE_TABLE - 1)];
             let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             let reach = a[3] + b[3];
-            let mut touching = false;
-            if r2 < reach * reach {
-                let dist = r2.sqrt();
-                let x = reach - dist;
-                let inv = 1.0 / dist;
-                let vj = &ctx.vel[j];
-                let dv = [vi[0] - vj[0] - s[3], vi[1] - vj[1], vi[2] - vj[2]];
-                let xdot = -(dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2]) * inv;
-                let raw = ctx.law.force(x, xdot);
-                // (Comparisons rather than f64::max: no NaN fix-up code;
-                // a NaN force fails the finite checks of the next drift.)
-                let fm = if CLAMP && (raw <= 0.0 || raw.is_nan()) {
-                    0.0
-                } else {
-                    raw
-                };
-                touching = !CLAMP || raw > 0.0;
-                // F = (fm / |r|) r: the virial sum_c r F is then g r r.
-                let g = fm * inv;
-                let f = [g * d[0], g * d[1], g * d[2]];
-                if ctx.store {
-                    *fp = f;
+            let hit = r2 < reach * reach;
+            hits[n_hits & (PAIR_BLOCK - 1)] = q as u32;
+            n_hits += hit as usize;
+            if TRACK && !hit {
+                // A contact that ended by separation (rare: predictable).
+                let b = &mut births[q];
+                if *b != NO_CONTACT {
+                    st.ended += 1;
+                    st.ended_steps += ctx.step - *b;
+                    *b = NO_CONTACT;
                 }
-                acc[0] += f[0];
-                acc[1] += f[1];
-                acc[2] += f[2];
-                if SCATTER {
-                    let o = &mut out[j];
-                    o[0] -= f[0];
-                    o[1] -= f[1];
-                    o[2] -= f[2];
+            }
+        }
+        // Pass 2: the forces of the pairs within reach.
+        for &q in &hits[..n_hits] {
+            let q = q as usize;
+            let [i, j] = pair[q];
+            let (i, j) = (i as usize, j as usize);
+            let a = &ctx.xr[i];
+            let b = &ctx.xr[j];
+            let s = &ctx.shift[code[q] as usize & (IMAGE_TABLE - 1)];
+            let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let reach = a[3] + b[3];
+            let dist = r2.sqrt();
+            let x = reach - dist;
+            let inv = 1.0 / dist;
+            let vi = &ctx.vel[i];
+            let vj = &ctx.vel[j];
+            let dv = [vi[0] - vj[0] - s[3], vi[1] - vj[1], vi[2] - vj[2]];
+            let xdot = -(dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2]) * inv;
+            let raw = ctx.law.force(x, xdot);
+            // (Comparisons rather than f64::max: no NaN fix-up code;
+            // a NaN force fails the finite checks of the next drift.)
+            let fm = if CLAMP && (raw <= 0.0 || raw.is_nan()) {
+                0.0
+            } else {
+                raw
+            };
+            let touching = !CLAMP || raw > 0.0;
+            // F = (fm / |r|) r: the virial sum_c r F is then g r r.
+            let g = fm * inv;
+            let f = [g * d[0], g * d[1], g * d[2]];
+            if ctx.store {
+                f_pair[q] = f;
+            }
+            if SCATTER {
+                let o = &mut force[j];
+                o[0] -= f[0];
+                o[1] -= f[1];
+                o[2] -= f[2];
+                let o = &mut force[i];
+                o[0] += f[0];
+                o[1] += f[1];
+                o[2] += f[2];
+            }
+            if CLAMP && x > xmax {
+                xmax = x;
+            }
+            if touching {
+                st.contacts += 1;
+                st.overlap_sum += x;
+                if x > st.overlap_max {
+                    st.overlap_max = x;
                 }
-                if CLAMP && x > xmax {
-                    xmax = x;
-                }
-                if touching {
-                    st.contacts += 1;
-                    st.overlap_sum += x;
-                    if x > st.overlap_max {
-                        st.overlap_max = x;
-                    }
-                    w[0] += d[0] * f[0];
-                    w[1] += d[0] * f[1];
-                    w[2] += d[0] * f[2];
-                    w[3] += d[1] * f[1];
-                    w[4] += d[1] * f[2];
-                    w[5] += d[2] * f[2];
-                }
-            } else if ctx.store {
-                *fp = [0.0; 3];
+                w[0] += d[0] * f[0];
+                w[1] += d[0] * f[1];
+                w[2] += d[0] * f[2];
+                w[3] += d[1] * f[1];
+                w[4] += d[1] * f[2];
+                w[5] += d[2] * f[2];
             }
             if TRACK {
-                let b = &mut births[p - p0];
+                let b = &mut births[q];
                 if touching {
                     if *b == NO_CONTACT {
                         *b = ctx.step;
@@ -734,14 +766,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
                 }
             }
         }
-        let o = &mut out[i - base];
-        if SCATTER {
-            o[0] += acc[0];
-            o[1] += acc[1];
-            o[2] += acc[2];
-        } else {
-            *o = acc;
-        }
+        start = end;
     }
     st.virial = [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]];
     if !CLAMP {
@@ -749,7 +774,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
         xmax = st.overlap_max;
     }
     if xmax > ctx.max_overlap * ctx.r_min {
-        (st.worst, st.worst_pair) = worst_overlap(ctx, all_rows);
+        (st.worst, st.worst_pair) = worst_overlap(ctx, rows);
     }
     st
 }
@@ -794,7 +819,8 @@ const KICK_DRIFT: u8 = 3;
 /// Arrays of one chunk of particles for [`particle_pass`].
 struct ParticleChunk<'a> {
     first: usize,
-    f_row: &'a [[f64; 3]],
+    /// The summed forces (only read when scattered, one thread).
+    force: &'a [[f64; 3]],
     inv_mass: &'a [f64],
     vel: &'a mut [[f64; 3]],
     acc: &'a mut [[f64; 3]],
@@ -802,8 +828,9 @@ struct ParticleChunk<'a> {
     disp: &'a mut [[f64; 3]],
 }
 
-/// Gather the pair forces of a chunk of particles (`f_row[i] - sum_{p: i
-/// second} f_pair[p]`, incidence lists in pair order), kick, and drift the
+/// Gather the pair forces of a chunk of particles (`0 - sum_{p: i second}
+/// f_pair[p] + sum_{p: i first} f_pair[p]`, incidence lists and rows in pair
+/// order; or, `scattered`, the summed force array), kick, and drift the
 /// unwrapped positions, accumulating the non-affine displacements (module
 /// docs of [`crate::neighbor`]); returns the chunk's largest displacement
 /// and its first non-finite particle.
@@ -815,6 +842,7 @@ fn particle_pass<const PASS: u8>(
     half_dt: f64,
     dt: f64,
     f_pair: &[[f64; 3]],
+    row_start: &[u32],
     jinc_start: &[u32],
     jinc: &[u32],
     c: ParticleChunk<'_>,
@@ -836,7 +864,7 @@ fn particle_pass<const PASS: u8>(
         &mut c.xr[..len],
         &mut c.disp[..len],
     );
-    let (f_row, inv_mass) = (&c.f_row[..len], &c.inv_mass[..len]);
+    let (force, inv_mass) = (&c.force[..len], &c.inv_mass[..len]);
     for k in 0..len {
         let (v, a, r, d, im) = (
             &mut vel[k],
@@ -848,7 +876,7 @@ fn particle_pass<const PASS: u8>(
         let i = c.first + k;
         if gather {
             let f = if scattered {
-                f_row[k]
+                force[k]
             } else {
                 let mut f = [0.0f64; 3];
                 for &p in &jinc[jinc_start[i] as usize..jinc_start[i + 1] as usize] {
@@ -857,8 +885,12 @@ fn particle_pass<const PASS: u8>(
                     f[1] -= fp[1];
                     f[2] -= fp[2];
                 }
-                let r = &f_row[k];
-                [f[0] + r[0], f[1] + r[1], f[2] + r[2]]
+                for fp in &f_pair[row_start[i] as usize..row_start[i + 1] as usize] {
+                    f[0] += fp[0];
+                    f[1] += fp[1];
+                    f[2] += fp[2];
+                }
+                f
             };
             a[0] = f[0] * im;
             a[1] = f[1] * im;
@@ -899,15 +931,13 @@ fn particle_pass<const PASS: u8>(
 }
 
 /// Pair forces of chunks `lo..hi` (of [`PARTICLE_CHUNK`] rows) on the rayon
-/// pool: recursive halving at chunk boundaries, so the row sums, pair forces
-/// and per-chunk statistics do not depend on the number of threads, and
-/// nothing is allocated. `f_row`, `f_pair`, `births` and `stats` start at
-/// chunk `lo`.
+/// pool: recursive halving at chunk boundaries, so the pair forces and
+/// per-chunk statistics do not depend on the number of threads, and nothing
+/// is allocated. `f_pair`, `births` and `stats` start at chunk `lo`.
 fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
     lo: usize,
     hi: usize,
-    f_row: &mut [[f64; 3]],
     f_pair: &mut [[f64; 3]],
     births: &mut [u64],
     stats: &mut [PairStats],
@@ -915,20 +945,18 @@ fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     let n = ctx.xr.len();
     if hi - lo == 1 {
         let rows = lo * PARTICLE_CHUNK..(hi * PARTICLE_CHUNK).min(n);
-        stats[0] = pair_rows::<L, TRACK, false, CLAMP>(ctx, rows, f_row, f_pair, births);
+        stats[0] = pair_rows::<L, TRACK, false, CLAMP>(ctx, rows, &mut [], f_pair, births);
         return;
     }
     let mid = (lo + hi) / 2;
     let rs = ctx.row_start;
-    let split_row = mid * PARTICLE_CHUNK - lo * PARTICLE_CHUNK;
     let split_pair = (rs[mid * PARTICLE_CHUNK] - rs[lo * PARTICLE_CHUNK]) as usize;
-    let (r0, r1) = f_row.split_at_mut(split_row);
     let (p0, p1) = f_pair.split_at_mut(split_pair);
     let (b0, b1) = births.split_at_mut(if TRACK { split_pair } else { 0 });
     let (s0, s1) = stats.split_at_mut(mid - lo);
     rayon::join(
-        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, lo, mid, r0, p0, b0, s0),
-        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, mid, hi, r1, p1, b1, s1),
+        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, lo, mid, p0, b0, s0),
+        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, mid, hi, p1, b1, s1),
     );
 }
 
@@ -975,7 +1003,9 @@ pub struct Simulation {
     /// Smallest radius (m).
     r_min: f64,
     f_pair: Vec<[f64; 3]>,
-    f_row: Vec<[f64; 3]>,
+    /// Summed pair forces per particle (one thread: the pair loop scatters
+    /// into it; several threads gather from `f_pair` instead).
+    force: Vec<[f64; 3]>,
     shift: [[f64; 4]; IMAGE_TABLE],
     build_step: u64,
     drift_stats: Vec<DriftStats>,
@@ -1041,7 +1071,7 @@ impl Simulation {
             perm: (0..run.n_particles as u32).collect(),
             r_min: 0.0,
             f_pair: Vec::new(),
-            f_row: Vec::new(),
+            force: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step: 0,
             drift_stats: Vec::new(),
@@ -1074,7 +1104,7 @@ impl Simulation {
         self.vel.clear();
         self.vel
             .extend(self.perm.iter().map(|&o| p.velocity[o as usize]));
-        self.f_row.resize(n, [0.0; 3]);
+        self.force.resize(n, [0.0; 3]);
         self.drift_stats
             .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
         let parallel = rayon::current_num_threads() > 1;
@@ -1196,19 +1226,15 @@ impl Simulation {
         };
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
         if parallel {
-            let (fr, fp, st) = (
-                &mut self.f_row,
-                &mut self.f_pair,
-                &mut self.pair_stats[..n_chunks],
-            );
+            let (fp, st) = (&mut self.f_pair, &mut self.pair_stats[..n_chunks]);
             if ctx.clamped {
-                pair_chunks_parallel::<L, TRACK, true>(&ctx, 0, n_chunks, fr, fp, births, st);
+                pair_chunks_parallel::<L, TRACK, true>(&ctx, 0, n_chunks, fp, births, st);
             } else {
-                pair_chunks_parallel::<L, TRACK, false>(&ctx, 0, n_chunks, fr, fp, births, st);
+                pair_chunks_parallel::<L, TRACK, false>(&ctx, 0, n_chunks, fp, births, st);
             }
         } else {
             // One thread: scatter into the force array (same bits).
-            self.f_row.iter_mut().for_each(|f| *f = [0.0; 3]);
+            self.force.iter_mut().for_each(|f| *f = [0.0; 3]);
             let rs = &self.nl.row_start;
             let mut f_rest: &mut [[f64; 3]] = &mut self.f_pair;
             let mut b_rest = births;
@@ -1221,9 +1247,9 @@ impl Simulation {
                     std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
                 b_rest = b_tail;
                 *st = if ctx.clamped {
-                    pair_rows::<L, TRACK, true, true>(&ctx, rows, &mut self.f_row, fp, b)
+                    pair_rows::<L, TRACK, true, true>(&ctx, rows, &mut self.force, fp, b)
                 } else {
-                    pair_rows::<L, TRACK, true, false>(&ctx, rows, &mut self.f_row, fp, b)
+                    pair_rows::<L, TRACK, true, false>(&ctx, rows, &mut self.force, fp, b)
                 };
             }
         }
@@ -1268,6 +1294,7 @@ impl Simulation {
         let gdot = self.domain.shear_rate();
         let half_ly = 0.5 * self.domain.length()[1];
         let f_pair = &self.f_pair;
+        let row_start = &self.nl.row_start;
         let jinc_start = &self.nl.jinc_start;
         let jinc = &self.nl.jinc;
         let run = |c: usize, fr, im, v, a, x, d| {
@@ -1278,11 +1305,12 @@ impl Simulation {
                 half_dt,
                 dt,
                 f_pair,
+                row_start,
                 jinc_start,
                 jinc,
                 ParticleChunk {
                     first: c * PARTICLE_CHUNK,
-                    f_row: fr,
+                    force: fr,
                     inv_mass: im,
                     vel: v,
                     acc: a,
@@ -1292,7 +1320,7 @@ impl Simulation {
             )
         };
         if parallel {
-            self.f_row
+            self.force
                 .par_chunks(PARTICLE_CHUNK)
                 .zip(self.inv_mass.par_chunks(PARTICLE_CHUNK))
                 .zip(self.vel.par_chunks_mut(PARTICLE_CHUNK))
@@ -1306,7 +1334,7 @@ impl Simulation {
                 });
         } else {
             for (c, ((((((fr, im), v), a), x), d), s)) in self
-                .f_row
+                .force
                 .chunks(PARTICLE_CHUNK)
                 .zip(self.inv_mass.chunks(PARTICLE_CHUNK))
                 .zip(self.vel.chunks_mut(PARTICLE_CHUNK))
