@@ -75,6 +75,7 @@ use crate::particles::Particles;
 use crate::scene::{self, PackingOptions, PackingReport, Rng, SizeDistribution};
 
 mod checkpoint;
+mod reach;
 
 /// Length of the image shift table (a power of two >= [`IMAGE_CODES`], so
 /// that a masked code needs no bounds check).
@@ -621,6 +622,8 @@ struct PairCtx<'a, L> {
     /// Overlap limit over the smaller radius (the spec's
     /// `max_overlap_over_radius`).
     max_overlap: f64,
+    /// Use the AVX2 within-reach test ([`reach`]; same bits).
+    simd: bool,
     /// Store each pair force in `f_pair`. Always with several threads (the
     /// gather reads them); on one thread only on the last evaluation of a
     /// call (for [`Simulation::contacts`]), which halves the memory traffic
@@ -672,22 +675,22 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
     while start < pair.len() {
         let end = (start + PAIR_BLOCK).min(pair.len());
         // Pass 1: which pairs are within reach.
-        let mut n_hits = 0usize;
-        for q in start..end {
-            let [i, j] = pair[q];
-            let a = &ctx.xr[i as usize];
-            let b = &ctx.xr[j as usize];
-            let s = &ctx.shift[code[q] as usize & (IMAGE_TABLE - 1)];
-            let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let reach = a[3] + b[3];
-            let hit = r2 < reach * reach;
-            hits[n_hits & (PAIR_BLOCK - 1)] = q as u32;
-            n_hits += hit as usize;
-            if TRACK && !hit {
-                // A contact that ended by separation (rare: predictable).
-                let b = &mut births[q];
-                if *b != NO_CONTACT {
+        let n_hits = reach::reach_hits(
+            ctx.simd,
+            ctx.xr,
+            ctx.shift,
+            pair,
+            code,
+            start..end,
+            &mut hits,
+        );
+        if TRACK {
+            // Contacts that ended by separation (rare: predictable).
+            let mut h = 0;
+            for (q, b) in births.iter_mut().enumerate().take(end).skip(start) {
+                let hit = h < n_hits && hits[h] as usize == q;
+                h += hit as usize;
+                if !hit && *b != NO_CONTACT {
                     st.ended += 1;
                     st.ended_steps += ctx.step - *b;
                     *b = NO_CONTACT;
@@ -1222,6 +1225,7 @@ impl Simulation {
             step: self.step,
             r_min: self.r_min,
             max_overlap: self.spec.max_overlap_over_radius,
+            simd: reach::avx2_available(),
             store,
         };
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };

@@ -1,0 +1,189 @@
+//! Pass 1 of the pair kernel: which listed pairs are within reach,
+//! `|r_ij|^2 < (R_i + R_j)^2` with `r_ij = x_i - x_j - S(code)`.
+//!
+//! Two implementations with the same bits: a portable scalar loop and, on
+//! x86-64 CPUs with AVX2 (detected at run time), four pairs per iteration.
+//! Each lane does the scalar operations in the scalar order
+//! (`d = (a - b) - s`, `r2 = (d0 d0 + d1 d1) + d2 d2`, `reach = a3 + b3`),
+//! and IEEE arithmetic is exact per lane, so both give the same pairs.
+//!
+//! The only `unsafe` code of the crate: the AVX2 function (called only
+//! after run-time detection) and its 32-byte loads from whole `[f64; 4]`
+//! references.
+#![allow(unsafe_code)]
+
+/// The indices `q` (into `pair`) of the pairs of `range` within reach, in
+/// order, written to the front of `hits`; returns how many. `range` holds at
+/// most `hits.len()` pairs.
+#[inline]
+pub(super) fn reach_hits(
+    simd: bool,
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; super::IMAGE_TABLE],
+    pair: &[[u32; 2]],
+    code: &[u8],
+    range: std::ops::Range<usize>,
+    hits: &mut [u32; super::PAIR_BLOCK],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
+        return unsafe { reach_hits_avx2(xr, shift, pair, code, range, hits) };
+    }
+    let _ = simd;
+    reach_hits_scalar(xr, shift, pair, code, range, 0, hits)
+}
+
+/// Whether [`reach_hits`] may use its AVX2 path on this CPU.
+pub(super) fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Scalar pass 1 over `range`, appending to `hits` from `n_hits`
+/// (branch-free compaction); returns the new count.
+#[inline(always)]
+fn reach_hits_scalar(
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; super::IMAGE_TABLE],
+    pair: &[[u32; 2]],
+    code: &[u8],
+    range: std::ops::Range<usize>,
+    mut n_hits: usize,
+    hits: &mut [u32; super::PAIR_BLOCK],
+) -> usize {
+    for q in range {
+        let [i, j] = pair[q];
+        let a = &xr[i as usize];
+        let b = &xr[j as usize];
+        let s = &shift[code[q] as usize & (super::IMAGE_TABLE - 1)];
+        let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let reach = a[3] + b[3];
+        let hit = r2 < reach * reach;
+        hits[n_hits & (super::PAIR_BLOCK - 1)] = q as u32;
+        n_hits += hit as usize;
+    }
+    n_hits
+}
+
+/// AVX2 pass 1: per pair one 32-byte load of `[x, y, z, R]` for i and j
+/// and of the shift row; `(a - b) - s` in lanes 0–2 and `a + b` in lane 3;
+/// four pairs transposed into `d0, d1, d2, reach` vectors.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reach_hits_avx2(
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; super::IMAGE_TABLE],
+    pair: &[[u32; 2]],
+    code: &[u8],
+    range: std::ops::Range<usize>,
+    hits: &mut [u32; super::PAIR_BLOCK],
+) -> usize {
+    use std::arch::x86_64::*;
+    let mut n_hits = 0usize;
+    let mut q = range.start;
+    // One pair's `[d0, d1, d2, reach]`.
+    let row = |q: usize| {
+        let [i, j] = pair[q];
+        let (a, b) = (&xr[i as usize], &xr[j as usize]);
+        let s = &shift[code[q] as usize & (super::IMAGE_TABLE - 1)];
+        // SAFETY: each pointer is to a whole `[f64; 4]` (32 bytes).
+        let (a, b, s) = unsafe {
+            (
+                _mm256_loadu_pd(a.as_ptr()),
+                _mm256_loadu_pd(b.as_ptr()),
+                _mm256_loadu_pd(s.as_ptr()),
+            )
+        };
+        let t = _mm256_sub_pd(_mm256_sub_pd(a, b), s);
+        let u = _mm256_add_pd(a, b);
+        _mm256_blend_pd::<0b1000>(t, u)
+    };
+    while q + 4 <= range.end {
+        let (v0, v1, v2, v3) = (row(q), row(q + 1), row(q + 2), row(q + 3));
+        // Transpose: lane k of `c` is component c of pair q + k.
+        let lo01 = _mm256_unpacklo_pd(v0, v1); // d0_0 d0_1 d2_0 d2_1
+        let hi01 = _mm256_unpackhi_pd(v0, v1); // d1_0 d1_1 r_0 r_1
+        let lo23 = _mm256_unpacklo_pd(v2, v3);
+        let hi23 = _mm256_unpackhi_pd(v2, v3);
+        let d0 = _mm256_permute2f128_pd::<0x20>(lo01, lo23);
+        let d2 = _mm256_permute2f128_pd::<0x31>(lo01, lo23);
+        let d1 = _mm256_permute2f128_pd::<0x20>(hi01, hi23);
+        let reach = _mm256_permute2f128_pd::<0x31>(hi01, hi23);
+        let r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
+            _mm256_mul_pd(d2, d2),
+        );
+        let within = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(reach, reach));
+        let m = _mm256_movemask_pd(within) as usize;
+        for k in 0..4 {
+            hits[n_hits & (super::PAIR_BLOCK - 1)] = (q + k) as u32;
+            n_hits += (m >> k) & 1;
+        }
+        q += 4;
+    }
+    reach_hits_scalar(xr, shift, pair, code, q..range.end, n_hits, hits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
+
+    /// Random pairs around contact (some exactly at reach): the AVX2 path
+    /// finds exactly the scalar path's pairs, for every block length.
+    #[test]
+    fn simd_and_scalar_find_the_same_pairs() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 300;
+        let mut xr: Vec<[f64; 4]> = (0..n)
+            .map(|_| [rnd() * 3.0, rnd() * 3.0, rnd() * 3.0, 0.45 + 0.1 * rnd()])
+            .collect();
+        // A pair exactly touching (r2 == reach^2 is not within reach).
+        xr[0] = [1.0, 1.0, 1.0, 0.5];
+        xr[1] = [2.0, 1.0, 1.0, 0.5];
+        let mut shift = [[0.0; 4]; IMAGE_TABLE];
+        for (c, s) in shift.iter_mut().enumerate().skip(1) {
+            *s = [(c % 3) as f64 - 1.0, 0.0, 0.5 * (c % 2) as f64, 7.0];
+        }
+        let pair: Vec<[u32; 2]> = (0..PAIR_BLOCK as u32)
+            .map(|k| {
+                if k == 0 {
+                    [0, 1]
+                } else {
+                    [(k * 7) % n as u32, (k * 13 + 1) % n as u32]
+                }
+            })
+            .collect();
+        let code: Vec<u8> = (0..PAIR_BLOCK).map(|k| (k % 45) as u8).collect();
+        let mut within = 0;
+        for len in [0, 1, 3, 4, 5, 17, 100, PAIR_BLOCK] {
+            let (mut a, mut b) = ([0u32; PAIR_BLOCK], [0u32; PAIR_BLOCK]);
+            let na = reach_hits(false, &xr, &shift, &pair, &code, 0..len, &mut a);
+            let nb = reach_hits(avx2_available(), &xr, &shift, &pair, &code, 0..len, &mut b);
+            assert_eq!(a[..na], b[..nb], "block of {len} pairs");
+            within = na;
+        }
+        // The test means something: some pairs are within reach, some not,
+        // and the exactly touching pair is not.
+        assert!(within > 10 && within < PAIR_BLOCK - 10, "{within}");
+        let mut h = [0u32; PAIR_BLOCK];
+        assert_eq!(
+            reach_hits(false, &xr, &shift, &pair, &code, 0..1, &mut h),
+            0
+        );
+    }
+}
