@@ -73,6 +73,57 @@ fn reach_hits_scalar(
     n_hits
 }
 
+/// One pair's `[d0, d1, d2, reach]`: `(a - b) - s` in lanes 0–2 and
+/// `a + b` in lane 3, from 32-byte loads of `[x, y, z, R]` and the shift.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn pair_row(
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; super::IMAGE_TABLE],
+    [i, j]: [u32; 2],
+    code: u8,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let (a, b) = (&xr[i as usize], &xr[j as usize]);
+    let s = &shift[code as usize & (super::IMAGE_TABLE - 1)];
+    // SAFETY: each pointer is to a whole `[f64; 4]` (32 bytes).
+    let (a, b, s) = unsafe {
+        (
+            _mm256_loadu_pd(a.as_ptr()),
+            _mm256_loadu_pd(b.as_ptr()),
+            _mm256_loadu_pd(s.as_ptr()),
+        )
+    };
+    let t = _mm256_sub_pd(_mm256_sub_pd(a, b), s);
+    let u = _mm256_add_pd(a, b);
+    _mm256_blend_pd::<0b1000>(t, u)
+}
+
+/// Transpose four `[d0, d1, d2, reach]` rows into component vectors (lane
+/// k = row k).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose(
+    v0: std::arch::x86_64::__m256d,
+    v1: std::arch::x86_64::__m256d,
+    v2: std::arch::x86_64::__m256d,
+    v3: std::arch::x86_64::__m256d,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let lo01 = _mm256_unpacklo_pd(v0, v1); // d0_0 d0_1 d2_0 d2_1
+    let hi01 = _mm256_unpackhi_pd(v0, v1); // d1_0 d1_1 r_0 r_1
+    let lo23 = _mm256_unpacklo_pd(v2, v3);
+    let hi23 = _mm256_unpackhi_pd(v2, v3);
+    [
+        _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+        _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+    ]
+}
+
 /// AVX2 pass 1: per pair one 32-byte load of `[x, y, z, R]` for i and j
 /// and of the shift row; `(a - b) - s` in lanes 0–2 and `a + b` in lane 3;
 /// four pairs transposed into `d0, d1, d2, reach` vectors.
@@ -88,35 +139,12 @@ unsafe fn reach_hits_avx2(
 ) -> usize {
     use std::arch::x86_64::*;
     let mut n_hits = 0usize;
+    let (pairs, codes) = (&pair[range.clone()], &code[range.clone()]);
+    let quads = pairs.chunks_exact(4).zip(codes.chunks_exact(4));
     let mut q = range.start;
-    // One pair's `[d0, d1, d2, reach]`.
-    let row = |q: usize| {
-        let [i, j] = pair[q];
-        let (a, b) = (&xr[i as usize], &xr[j as usize]);
-        let s = &shift[code[q] as usize & (super::IMAGE_TABLE - 1)];
-        // SAFETY: each pointer is to a whole `[f64; 4]` (32 bytes).
-        let (a, b, s) = unsafe {
-            (
-                _mm256_loadu_pd(a.as_ptr()),
-                _mm256_loadu_pd(b.as_ptr()),
-                _mm256_loadu_pd(s.as_ptr()),
-            )
-        };
-        let t = _mm256_sub_pd(_mm256_sub_pd(a, b), s);
-        let u = _mm256_add_pd(a, b);
-        _mm256_blend_pd::<0b1000>(t, u)
-    };
-    while q + 4 <= range.end {
-        let (v0, v1, v2, v3) = (row(q), row(q + 1), row(q + 2), row(q + 3));
-        // Transpose: lane k of `c` is component c of pair q + k.
-        let lo01 = _mm256_unpacklo_pd(v0, v1); // d0_0 d0_1 d2_0 d2_1
-        let hi01 = _mm256_unpackhi_pd(v0, v1); // d1_0 d1_1 r_0 r_1
-        let lo23 = _mm256_unpacklo_pd(v2, v3);
-        let hi23 = _mm256_unpackhi_pd(v2, v3);
-        let d0 = _mm256_permute2f128_pd::<0x20>(lo01, lo23);
-        let d2 = _mm256_permute2f128_pd::<0x31>(lo01, lo23);
-        let d1 = _mm256_permute2f128_pd::<0x20>(hi01, hi23);
-        let reach = _mm256_permute2f128_pd::<0x31>(hi01, hi23);
+    for (p4, c4) in quads {
+        let v = |k: usize| pair_row(xr, shift, p4[k], c4[k]);
+        let [d0, d1, d2, reach] = transpose(v(0), v(1), v(2), v(3));
         let r2 = _mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
             _mm256_mul_pd(d2, d2),
