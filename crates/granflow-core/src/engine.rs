@@ -73,13 +73,13 @@ use crate::measure::{self, Estimate, Sample, Stress};
 use crate::neighbor::{Ended, ImageCode, NeighborList, IMAGE_CODES, NO_CONTACT};
 use crate::particles::Particles;
 use crate::scene::{self, PackingOptions, PackingReport, Rng, SizeDistribution};
+use crate::simd;
 
 mod checkpoint;
-mod reach;
 
 /// Length of the image shift table (a power of two >= [`IMAGE_CODES`], so
 /// that a masked code needs no bounds check).
-const IMAGE_TABLE: usize = 64;
+pub(crate) const IMAGE_TABLE: usize = 64;
 
 /// Particles per parallel chunk (fixed, so results do not depend on threads).
 pub const PARTICLE_CHUNK: usize = 128;
@@ -622,7 +622,7 @@ struct PairCtx<'a, L> {
     /// Overlap limit over the smaller radius (the spec's
     /// `max_overlap_over_radius`).
     max_overlap: f64,
-    /// Use the AVX2 within-reach test ([`reach`]; same bits).
+    /// Use the AVX2 within-reach test ([`crate::simd`]; same bits).
     simd: bool,
     /// Store each pair force in `f_pair`. Always with several threads (the
     /// gather reads them); on one thread only on the last evaluation of a
@@ -635,7 +635,7 @@ struct PairCtx<'a, L> {
 /// runs branch-free over a block, then the force loop visits only the pairs
 /// within reach (a third of the listed pairs in the paper's dense flow), so
 /// the unpredictable "touching?" branch of a fused loop disappears.
-const PAIR_BLOCK: usize = 256;
+pub(crate) const PAIR_BLOCK: usize = 256;
 
 /// Pair forces of the rows `rows` of the half list. `births` and `f_pair`
 /// are the slices of those rows' pairs; pairs out of reach get a zero force
@@ -675,7 +675,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
     while start < pair.len() {
         let end = (start + PAIR_BLOCK).min(pair.len());
         // Pass 1: which pairs are within reach.
-        let n_hits = reach::reach_hits(
+        let n_hits = simd::reach_hits(
             ctx.simd,
             ctx.xr,
             ctx.shift,
@@ -1225,7 +1225,7 @@ impl Simulation {
             step: self.step,
             r_min: self.r_min,
             max_overlap: self.spec.max_overlap_over_radius,
-            simd: reach::avx2_available(),
+            simd: simd::avx2_available(),
             store,
         };
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };

@@ -25,5 +25,6 @@ pub mod neighbor;
 pub mod particles;
 pub mod reference;
 pub mod scene;
+mod simd;
 
 pub use error::{Error, Result};

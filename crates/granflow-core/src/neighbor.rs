@@ -504,6 +504,8 @@ impl NeighborList {
         self.sorted_xr.clear();
         self.sorted_xr
             .extend(self.cell_sorted.iter().map(|&i| xr[i as usize]));
+        // Padding read (and masked) by the four-wide candidate scan.
+        self.sorted_xr.extend([[f64::NAN; 4]; 3]);
 
         // Keep the old list for the birth carry-over.
         std::mem::swap(&mut self.pair, &mut self.old_pair);
@@ -566,6 +568,7 @@ impl NeighborList {
                 stencil_cells: &self.stencil_cells,
                 stencil_codes: &self.stencil_codes,
                 stencil_len: &self.stencil_len,
+                simd: crate::simd::avx2_available(),
             };
             let rows = &mut self.chunk_rows[..n_chunks];
             let counts = &mut self.chunk_counts[..n_chunks];
@@ -692,6 +695,8 @@ struct RowCtx<'a> {
     stencil_cells: &'a [[u32; 36]],
     stencil_codes: &'a [[u8; 36]],
     stencil_len: &'a [u8],
+    /// Use the AVX2 candidate scan ([`crate::simd::scan_candidates`]).
+    simd: bool,
 }
 
 impl RowCtx<'_> {
@@ -712,38 +717,54 @@ impl RowCtx<'_> {
             let codes = &self.stencil_codes[ci][..len];
             let start = out.len();
             let a = self.xr[i];
-            for (&c, &code) in cells.iter().zip(codes) {
-                let (mut s, e) = (
-                    self.cell_start[c as usize] as usize,
-                    self.cell_start[c as usize + 1] as usize,
-                );
-                if self.sorted {
-                    // Cell order: lower cells hold only j < i.
-                    if (c as usize) < ci {
+            let ra = a[3] + self.skin;
+            if self.sorted {
+                // Cell order: particle k of the cell list is k itself, and
+                // cells of lower index hold only j < i. Consecutive stencil
+                // cells with the same image code (neighbours in z) are one
+                // contiguous run of candidates.
+                let mut runs = [crate::simd::CandidateRun::default(); 36];
+                let mut n_runs = 0;
+                for (&c, &code) in cells.iter().zip(codes) {
+                    let c = c as usize;
+                    if c < ci {
                         continue;
                     }
-                    if c as usize == ci {
-                        s = i + 1;
+                    let s = if c == ci {
+                        i + 1
+                    } else {
+                        self.cell_start[c] as usize
+                    };
+                    let e = (self.cell_start[c + 1] as usize).max(s);
+                    if n_runs > 0 && runs[n_runs - 1].end == s && runs[n_runs - 1].code == code {
+                        runs[n_runs - 1].end = e;
+                    } else {
+                        let sh = &self.shifts[code as usize % IMAGE_CODES];
+                        let o = [a[0] - sh[0], a[1] - sh[1], a[2] - sh[2]];
+                        runs[n_runs] = crate::simd::CandidateRun {
+                            start: s,
+                            end: e,
+                            o,
+                            code,
+                        };
+                        n_runs += 1;
                     }
                 }
-                let sh = &self.shifts[code as usize % IMAGE_CODES];
-                let o = [a[0] - sh[0], a[1] - sh[1], a[2] - sh[2]];
-                let ra = a[3] + self.skin;
-                let near = |b: &[f64; 4]| {
-                    let d = [o[0] - b[0], o[1] - b[1], o[2] - b[2]];
-                    let reach = ra + b[3];
-                    d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
-                };
-                if self.sorted {
-                    // Cell order: particle k of the cell list is k itself.
-                    for (b, j) in self.sorted_xr[s..e.max(s)].iter().zip(s as u64..) {
-                        if near(b) {
-                            out.push((j << 8) | code as u64);
-                        }
-                    }
-                } else {
+                crate::simd::scan_candidates(self.simd, self.sorted_xr, &runs[..n_runs], ra, out);
+            } else {
+                for (&c, &code) in cells.iter().zip(codes) {
+                    let (s, e) = (
+                        self.cell_start[c as usize] as usize,
+                        self.cell_start[c as usize + 1] as usize,
+                    );
+                    let sh = &self.shifts[code as usize % IMAGE_CODES];
+                    let o = [a[0] - sh[0], a[1] - sh[1], a[2] - sh[2]];
                     for (&j, b) in self.cell_sorted[s..e].iter().zip(&self.sorted_xr[s..e]) {
-                        if (j as usize) > i && near(b) {
+                        let d = [o[0] - b[0], o[1] - b[1], o[2] - b[2]];
+                        let reach = ra + b[3];
+                        if (j as usize) > i
+                            && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
+                        {
                             out.push(((j as u64) << 8) | code as u64);
                         }
                     }

@@ -1,0 +1,358 @@
+//! The two distance tests that dominate a step, each as a portable scalar
+//! loop and, on x86-64 CPUs with AVX2 (detected at run time), four pairs
+//! per instruction:
+//! * [`reach_hits`], pass 1 of the pair kernel ([`crate::engine`]): which
+//!   listed pairs are within reach, `|r_ij|^2 < (R_i + R_j)^2` with
+//!   `r_ij = x_i - x_j - S(code)`;
+//! * [`scan_candidates`], the neighbour-list build ([`crate::neighbor`]):
+//!   which particles of a run of cells are within `R_i + R_j + skin`.
+//!
+//! Both implementations give the same bits: each lane does the scalar
+//! operations in the scalar order (`d = (a - b) - s`,
+//! `r2 = (d0 d0 + d1 d1) + d2 d2`, `reach = a3 + b3`), and IEEE arithmetic
+//! is exact per lane (no fused multiply-add).
+//!
+//! The only `unsafe` code of the crate: the AVX2 functions (called only
+//! after run-time detection) and their 32-byte loads from whole `[f64; 4]`
+//! references.
+#![allow(unsafe_code)]
+
+use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
+
+/// The indices `q` (into `pair`) of the pairs of `range` within reach, in
+/// order, written to the front of `hits`; returns how many. `range` holds at
+/// most `hits.len()` pairs.
+#[inline]
+pub(crate) fn reach_hits(
+    simd: bool,
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; IMAGE_TABLE],
+    pair: &[[u32; 2]],
+    code: &[u8],
+    range: std::ops::Range<usize>,
+    hits: &mut [u32; PAIR_BLOCK],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
+        return unsafe { reach_hits_avx2(xr, shift, pair, code, range, hits) };
+    }
+    let _ = simd;
+    reach_hits_scalar(xr, shift, pair, code, range, 0, hits)
+}
+
+/// Whether the AVX2 paths may be used on this CPU.
+pub(crate) fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Scalar pass 1 over `range`, appending to `hits` from `n_hits`
+/// (branch-free compaction); returns the new count.
+#[inline(always)]
+fn reach_hits_scalar(
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; IMAGE_TABLE],
+    pair: &[[u32; 2]],
+    code: &[u8],
+    range: std::ops::Range<usize>,
+    mut n_hits: usize,
+    hits: &mut [u32; PAIR_BLOCK],
+) -> usize {
+    for q in range {
+        let [i, j] = pair[q];
+        let a = &xr[i as usize];
+        let b = &xr[j as usize];
+        let s = &shift[code[q] as usize & (IMAGE_TABLE - 1)];
+        let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let reach = a[3] + b[3];
+        let hit = r2 < reach * reach;
+        hits[n_hits & (PAIR_BLOCK - 1)] = q as u32;
+        n_hits += hit as usize;
+    }
+    n_hits
+}
+
+/// One pair's `[d0, d1, d2, reach]`: `(a - b) - s` in lanes 0–2 and
+/// `a + b` in lane 3, from 32-byte loads of `[x, y, z, R]` and the shift.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn pair_row(
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; IMAGE_TABLE],
+    [i, j]: [u32; 2],
+    code: u8,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let (a, b) = (&xr[i as usize], &xr[j as usize]);
+    let s = &shift[code as usize & (IMAGE_TABLE - 1)];
+    // SAFETY: each pointer is to a whole `[f64; 4]` (32 bytes).
+    let (a, b, s) = unsafe {
+        (
+            _mm256_loadu_pd(a.as_ptr()),
+            _mm256_loadu_pd(b.as_ptr()),
+            _mm256_loadu_pd(s.as_ptr()),
+        )
+    };
+    let t = _mm256_sub_pd(_mm256_sub_pd(a, b), s);
+    let u = _mm256_add_pd(a, b);
+    _mm256_blend_pd::<0b1000>(t, u)
+}
+
+/// Transpose four `[d0, d1, d2, reach]` rows into component vectors (lane
+/// k = row k).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose(
+    v0: std::arch::x86_64::__m256d,
+    v1: std::arch::x86_64::__m256d,
+    v2: std::arch::x86_64::__m256d,
+    v3: std::arch::x86_64::__m256d,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let lo01 = _mm256_unpacklo_pd(v0, v1); // d0_0 d0_1 d2_0 d2_1
+    let hi01 = _mm256_unpackhi_pd(v0, v1); // d1_0 d1_1 r_0 r_1
+    let lo23 = _mm256_unpacklo_pd(v2, v3);
+    let hi23 = _mm256_unpackhi_pd(v2, v3);
+    [
+        _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+        _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+    ]
+}
+
+/// AVX2 pass 1: per pair one 32-byte load of `[x, y, z, R]` for i and j
+/// and of the shift row; `(a - b) - s` in lanes 0–2 and `a + b` in lane 3;
+/// four pairs transposed into `d0, d1, d2, reach` vectors.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reach_hits_avx2(
+    xr: &[[f64; 4]],
+    shift: &[[f64; 4]; IMAGE_TABLE],
+    pair: &[[u32; 2]],
+    code: &[u8],
+    range: std::ops::Range<usize>,
+    hits: &mut [u32; PAIR_BLOCK],
+) -> usize {
+    use std::arch::x86_64::*;
+    let mut n_hits = 0usize;
+    let (pairs, codes) = (&pair[range.clone()], &code[range.clone()]);
+    let quads = pairs.chunks_exact(4).zip(codes.chunks_exact(4));
+    let mut q = range.start;
+    for (p4, c4) in quads {
+        let v = |k: usize| pair_row(xr, shift, p4[k], c4[k]);
+        let [d0, d1, d2, reach] = transpose(v(0), v(1), v(2), v(3));
+        let r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
+            _mm256_mul_pd(d2, d2),
+        );
+        let within = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(reach, reach));
+        let m = _mm256_movemask_pd(within) as usize;
+        for k in 0..4 {
+            hits[n_hits & (PAIR_BLOCK - 1)] = (q + k) as u32;
+            n_hits += (m >> k) & 1;
+        }
+        q += 4;
+    }
+    reach_hits_scalar(xr, shift, pair, code, q..range.end, n_hits, hits)
+}
+
+/// One run of candidates for [`scan_candidates`]: particles `start..end`
+/// (cell order) seen through image code `code`, with `o = x_i - S(code)`.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct CandidateRun {
+    pub start: usize,
+    pub end: usize,
+    pub o: [f64; 3],
+    pub code: u8,
+}
+
+/// Append to `out` the keys `(j << 8) | code` of the particles `j` of each
+/// run (cell order: `sorted_xr[j]` is `[x, y, z, R]` of particle j) with
+/// `|o - x_j|^2 < (ra + R_j)^2`, where `ra = R_i + skin`, in run order.
+/// `sorted_xr` must extend at least 3 entries past every run's end (the
+/// AVX2 path reads whole groups of four and masks the lanes past the end).
+#[inline]
+pub(crate) fn scan_candidates(
+    simd: bool,
+    sorted_xr: &[[f64; 4]],
+    runs: &[CandidateRun],
+    ra: f64,
+    out: &mut Vec<u64>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
+        return unsafe { scan_candidates_avx2(sorted_xr, runs, ra, out) };
+    }
+    let _ = simd;
+    for r in runs {
+        for (b, j) in sorted_xr[r.start..r.end].iter().zip(r.start as u64..) {
+            let d = [r.o[0] - b[0], r.o[1] - b[1], r.o[2] - b[2]];
+            let reach = ra + b[3];
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                out.push((j << 8) | r.code as u64);
+            }
+        }
+    }
+}
+
+/// AVX2 [`scan_candidates`]: `[o, ra] - [x_j, -R_j]` per candidate (lanes
+/// 0–2: `o - x_j`; lane 3: `ra + R_j`), four candidates transposed; keys
+/// written branch-free into reserved capacity.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scan_candidates_avx2(
+    sorted_xr: &[[f64; 4]],
+    runs: &[CandidateRun],
+    ra: f64,
+    out: &mut Vec<u64>,
+) {
+    use std::arch::x86_64::*;
+    // Room for every candidate rounded up to whole groups of four.
+    let room: usize = runs.iter().map(|r| (r.end - r.start).div_ceil(4) * 4).sum();
+    out.reserve(room);
+    let len0 = out.len();
+    let spare = &mut out.spare_capacity_mut()[..room];
+    let mut n = 0usize;
+    for r in runs {
+        let ov = _mm256_set_pd(ra, r.o[2], r.o[1], r.o[0]);
+        let code = r.code as u64;
+        let mut s = r.start;
+        while s < r.end {
+            let row = |k: usize| {
+                let b = &sorted_xr[s + k];
+                // SAFETY: a whole `[f64; 4]` (32 bytes).
+                let b = unsafe { _mm256_loadu_pd(b.as_ptr()) };
+                let t = _mm256_sub_pd(ov, b);
+                let u = _mm256_add_pd(ov, b);
+                _mm256_blend_pd::<0b1000>(t, u)
+            };
+            let [d0, d1, d2, reach] = transpose(row(0), row(1), row(2), row(3));
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
+                _mm256_mul_pd(d2, d2),
+            );
+            let within = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(reach, reach));
+            // Lanes past the end of the run are not candidates.
+            let valid = (1usize << (r.end - s).min(4)) - 1;
+            let m = _mm256_movemask_pd(within) as usize & valid;
+            for k in 0..4 {
+                // n < room: at most the lanes before this one were kept.
+                spare[n].write((((s + k) as u64) << 8) | code);
+                n += (m >> k) & 1;
+            }
+            s += 4;
+        }
+    }
+    // SAFETY: the first n entries of the spare capacity were written.
+    unsafe { out.set_len(len0 + n) };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
+
+    /// Random pairs around contact (some exactly at reach): the AVX2 path
+    /// finds exactly the scalar path's pairs, for every block length.
+    #[test]
+    fn simd_and_scalar_find_the_same_pairs() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 300;
+        let mut xr: Vec<[f64; 4]> = (0..n)
+            .map(|_| [rnd() * 3.0, rnd() * 3.0, rnd() * 3.0, 0.45 + 0.1 * rnd()])
+            .collect();
+        // A pair exactly touching (r2 == reach^2 is not within reach).
+        xr[0] = [1.0, 1.0, 1.0, 0.5];
+        xr[1] = [2.0, 1.0, 1.0, 0.5];
+        let mut shift = [[0.0; 4]; IMAGE_TABLE];
+        for (c, s) in shift.iter_mut().enumerate().skip(1) {
+            *s = [(c % 3) as f64 - 1.0, 0.0, 0.5 * (c % 2) as f64, 7.0];
+        }
+        let pair: Vec<[u32; 2]> = (0..PAIR_BLOCK as u32)
+            .map(|k| {
+                if k == 0 {
+                    [0, 1]
+                } else {
+                    [(k * 7) % n as u32, (k * 13 + 1) % n as u32]
+                }
+            })
+            .collect();
+        let code: Vec<u8> = (0..PAIR_BLOCK).map(|k| (k % 45) as u8).collect();
+        let mut within = 0;
+        for len in [0, 1, 3, 4, 5, 17, 100, PAIR_BLOCK] {
+            let (mut a, mut b) = ([0u32; PAIR_BLOCK], [0u32; PAIR_BLOCK]);
+            let na = reach_hits(false, &xr, &shift, &pair, &code, 0..len, &mut a);
+            let nb = reach_hits(avx2_available(), &xr, &shift, &pair, &code, 0..len, &mut b);
+            assert_eq!(a[..na], b[..nb], "block of {len} pairs");
+            within = na;
+        }
+        // The test means something: some pairs are within reach, some not,
+        // and the exactly touching pair is not.
+        assert!(within > 10 && within < PAIR_BLOCK - 10, "{within}");
+        let mut h = [0u32; PAIR_BLOCK];
+        assert_eq!(
+            reach_hits(false, &xr, &shift, &pair, &code, 0..1, &mut h),
+            0
+        );
+    }
+
+    /// Runs of every length from 0 to 9 (and padding past the last): the
+    /// AVX2 candidate scan keeps exactly the scalar scan's keys, in order.
+    #[test]
+    fn simd_and_scalar_candidate_scans_agree() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 60;
+        let mut xr: Vec<[f64; 4]> = (0..n)
+            .map(|_| [rnd() * 2.0, rnd() * 2.0, rnd() * 2.0, 0.3 + 0.1 * rnd()])
+            .collect();
+        xr.extend([[f64::NAN; 4]; 3]);
+        let mut runs = Vec::new();
+        let mut start = 0;
+        for len in 0..10 {
+            runs.push(CandidateRun {
+                start,
+                end: start + len,
+                o: [rnd() * 2.0, rnd() * 2.0, rnd() * 2.0],
+                code: len as u8,
+            });
+            start += len;
+        }
+        assert_eq!(start, 45);
+        runs.push(CandidateRun {
+            start: n - 3,
+            end: n,
+            o: xr[n - 1][..3].try_into().unwrap(),
+            code: 44,
+        });
+        let (mut a, mut b) = (vec![7u64], vec![7u64]);
+        scan_candidates(false, &xr, &runs, 0.35, &mut a);
+        scan_candidates(avx2_available(), &xr, &runs, 0.35, &mut b);
+        assert_eq!(a, b);
+        // Some candidates are kept and some are not.
+        assert!(a.len() > 5 && a.len() < 40, "{}", a.len());
+    }
+}
