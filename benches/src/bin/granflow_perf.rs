@@ -4,10 +4,12 @@
 //! ```text
 //! granflow-perf [--law linear|hertz-quarter|hertz-half] [--phi 0.6] [--s 0.01]
 //!               [--side 10 | --n 1135] [--steps 20000 | --strain X] [--threads 1]
-//!               [--fraction 50] [--skin 0.2] [--track] [--seed 1]
+//!               [--fraction 50] [--skin auto | 0.2] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
 //! ```
+//! `--skin X` fixes the Verlet skin at X D; without it (or `--skin auto`)
+//! the engine tunes it from 0.2 D (`SimulationSpec::adaptive_skin`).
 //! `--max-overlap` sets `max_overlap_over_radius` (the overlap safety limit,
 //! a fraction of the smaller radius in (0, 1]; default 0.5): the paper's
 //! S = 10^-0.5 points with the linear law and beta = 1/4 at high phi need 1.
@@ -38,7 +40,8 @@ struct Args {
     strain: Option<f64>,
     threads: usize,
     fraction: f64,
-    skin: f64,
+    /// None: adaptive.
+    skin: Option<f64>,
     track: bool,
     seed: u64,
     avg_from: f64,
@@ -61,7 +64,7 @@ fn parse() -> std::result::Result<Args, String> {
         strain: None,
         threads: 1,
         fraction: 50.0,
-        skin: 0.2,
+        skin: None,
         track: false,
         seed: 1,
         avg_from: 0.0,
@@ -94,7 +97,7 @@ fn parse() -> std::result::Result<Args, String> {
             "--strain" => a.strain = Some(num(&v)?),
             "--threads" => a.threads = num(&v)? as usize,
             "--fraction" => a.fraction = num(&v)?,
-            "--skin" => a.skin = num(&v)?,
+            "--skin" => a.skin = if v == "auto" { None } else { Some(num(&v)?) },
             "--seed" => a.seed = num(&v)? as u64,
             "--avg-from-strain" => a.avg_from = num(&v)?,
             "--export-lammps" => a.export = Some(v),
@@ -179,7 +182,10 @@ fn one(a: &Args, first: bool) -> Result<String> {
         fraction: a.fraction,
         restitution: None,
     };
-    spec.skin = a.skin;
+    if let Some(skin) = a.skin {
+        spec.skin = skin;
+        spec.adaptive_skin = false;
+    }
     spec.seed = a.seed;
     spec.track_contact_durations = a.track;
     spec.sample_interval = a.sample_interval;
@@ -233,6 +239,7 @@ fn one(a: &Args, first: bool) -> Result<String> {
         "strain": s.strain, "wall_seconds": s.wall_seconds,
         "particle_steps_per_second": s.particle_steps_per_second,
         "neighbor_rebuilds": s.neighbor_rebuilds,
+        "skin_over_d": s.skin_over_d,
         "listed_pairs": sim.neighbor_pairs(),
         "avg_samples": tail.len(),
         "tau_xy": txy, "tau_yy": tyy, "coordination": z,

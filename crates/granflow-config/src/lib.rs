@@ -93,6 +93,7 @@ pub const KNOWN_KEYS: &[&str] = &[
     "run.sample_strain",
     "run.target_relative_error",
     "run.max_overlap_over_radius",
+    "run.skin",
     "output.snapshots",
     "output.contact_durations",
 ];
@@ -501,6 +502,19 @@ fn validate(f: &CaseFile) -> Result<(), Invalid> {
             ));
         }
     }
+    match &f.run.skin {
+        Some(schema::Skin::Fixed(x)) if !(x.is_finite() && *x > 0.0 && *x <= 1.0) => {
+            return Err(bad("run.skin", x, "\"auto\" or a fraction of D in (0, 1]"));
+        }
+        Some(schema::Skin::Named(name)) if name != "auto" => {
+            return Err(bad(
+                "run.skin",
+                format!("{name:?}"),
+                "\"auto\" or a fraction of D in (0, 1]",
+            ));
+        }
+        _ => {}
+    }
     if let Some(n) = f.output.snapshots {
         if n > 10_000 {
             return Err(bad("output.snapshots", n, "at most 10000 snapshots"));
@@ -556,6 +570,7 @@ seed = 1
             "run.dt.contact_time_fraction" => "40",
             "run.dt.of" => "\"law\"",
             "run.seed" => "3",
+            "run.skin" => "\"auto\"",
             "output.snapshots" => "2",
             "output.contact_durations" => "false",
             "contact.alpha" => "1",

@@ -148,6 +148,19 @@ pub struct Run {
     /// Stop with an error when an overlap exceeds this fraction of the
     /// smaller radius, in (0, 1] (default 0.5).
     pub max_overlap_over_radius: Option<f64>,
+    /// Verlet skin: `"auto"` (default: tuned during the run from 0.2 D) or
+    /// a fixed fraction of D in (0, 1].
+    pub skin: Option<Skin>,
+}
+
+/// `run.skin`: `"auto"` or a fraction of D.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Skin {
+    /// A fixed skin, in mean diameters.
+    Fixed(f64),
+    /// Must be `"auto"`.
+    Named(String),
 }
 
 /// `run.dt`: seconds, or a fraction of a binary contact time.

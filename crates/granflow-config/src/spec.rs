@@ -76,6 +76,10 @@ impl Case {
                 .unwrap_or(granflow_core::engine::MAX_OVERLAP_OVER_RADIUS),
             ..SimulationSpec::paper(resolved.law)
         };
+        if let Some(crate::schema::Skin::Fixed(x)) = f.run.skin {
+            spec.skin = x;
+            spec.adaptive_skin = false;
+        }
         let run = spec.validate().map_err(|e| {
             let (key, message) = core_invalid(e);
             // The engine names the box and the time step by its own field names.

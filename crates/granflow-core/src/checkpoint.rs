@@ -25,7 +25,7 @@
 use crate::error::{Error, Result};
 
 /// Version of the checkpoint layout.
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 /// The granflow version written into (and required of) checkpoints.
 pub const GRANFLOW_VERSION: &str = env!("CARGO_PKG_VERSION");
 /// First bytes of every checkpoint.

@@ -39,6 +39,22 @@
 //! ([`NeighborList`](crate::neighbor::NeighborList) `renumber`). The order is
 //! a serial counting sort, the same for any number of threads.
 //!
+//! # Adaptive skin
+//! The skin trades listed pairs (each tested every step) against builds.
+//! Per particle-step the work is, in units of one within-reach test,
+//! `C = p + B / tau`: `p` listed pairs per particle, `tau` steps between
+//! builds, `B` = [`BUILD_COST_IN_PAIR_TESTS`] the cost of a build per
+//! particle (measured on the paper's scene, docs/performance.md). With
+//! [`SimulationSpec::adaptive_skin`] the engine measures `C` over trials of
+//! [`SKIN_TRIAL_BUILDS`] builds and walks the skin by a factor
+//! [`SKIN_STEP`] in the direction that lowered `C` (reversing when it
+//! rose), within [`SKIN_MIN_OVER_D`]..[`SKIN_MAX_OVER_D`] D and the box
+//! limit; `skin` is the start. `C` is computed from integer counts, so the
+//! skin sequence, and with it every result, is the same for any number of
+//! threads and across a checkpoint. The physics does not depend on the
+//! skin (every pair within reach is listed for any skin); the bits do,
+//! through the spatial renumbering at each build.
+//!
 //! # Safety checks
 //! A non-finite position or velocity, or an overlap above
 //! [`SimulationSpec::max_overlap_over_radius`] (default
@@ -85,6 +101,17 @@ pub(crate) const IMAGE_TABLE: usize = 64;
 pub const PARTICLE_CHUNK: usize = 128;
 /// Pairs per parallel chunk.
 pub const PAIR_CHUNK: usize = 512;
+/// Adaptive skin: builds per trial of one skin value.
+pub const SKIN_TRIAL_BUILDS: u64 = 4;
+/// Adaptive skin: factor between successive skin values.
+pub const SKIN_STEP: f64 = 1.1;
+/// Adaptive skin: smallest skin over D.
+pub const SKIN_MIN_OVER_D: f64 = 0.05;
+/// Adaptive skin: largest skin over D (also limited by the box).
+pub const SKIN_MAX_OVER_D: f64 = 1.0;
+/// Adaptive skin: the cost of building the list for one particle in units
+/// of one within-reach test of a listed pair (measured, docs/performance.md).
+pub const BUILD_COST_IN_PAIR_TESTS: f64 = 120.0;
 /// Default of [`SimulationSpec::max_overlap_over_radius`]: a run stops when
 /// an overlap exceeds this fraction of the smaller radius.
 pub const MAX_OVERLAP_OVER_RADIUS: f64 = 0.5;
@@ -155,8 +182,11 @@ pub struct SimulationSpec {
     pub sample_interval: u64,
     /// Track contact birth steps to measure contact durations.
     pub track_contact_durations: bool,
-    /// Verlet skin as a fraction of D.
+    /// Verlet skin as a fraction of D (with `adaptive_skin`, its start value).
     pub skin: f64,
+    /// Tune the skin during the run for the fewest operations per step
+    /// (module docs, "Adaptive skin"); results stay deterministic.
+    pub adaptive_skin: bool,
     /// Initial velocity fluctuation: standard deviation per component in
     /// units of `gdot D`.
     pub fluctuation: f64,
@@ -172,8 +202,8 @@ pub struct SimulationSpec {
 impl SimulationSpec {
     /// The paper's scene with `law`: D = 1 cm uniform in [0.9 D, 1.1 D],
     /// rho = 1000 kg/m^3, box 10 D, phi = 0.6, S = 0.01, K_ref = 1e4 N/m,
-    /// dt = t_c^L / 50, strain 50, contact durations tracked, skin 0.2 D,
-    /// initial fluctuations 0.1 gdot D, a sample every 100 steps.
+    /// dt = t_c^L / 50, strain 50, contact durations tracked, adaptive skin
+    /// from 0.2 D, initial fluctuations 0.1 gdot D, a sample every 100 steps.
     pub fn paper(law: Law) -> Self {
         SimulationSpec {
             diameter: SizeDistribution::paper(0.01),
@@ -193,6 +223,7 @@ impl SimulationSpec {
             sample_interval: 100,
             track_contact_durations: true,
             skin: 0.2,
+            adaptive_skin: true,
             fluctuation: 0.1,
             packing: PackingOptions::default(),
             max_overlap_over_radius: MAX_OVERLAP_OVER_RADIUS,
@@ -551,6 +582,8 @@ pub struct Summary {
     pub threads: usize,
     /// Cost: neighbour-list builds.
     pub neighbor_rebuilds: u64,
+    /// Cost: the Verlet skin at the end of the run, over D.
+    pub skin_over_d: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -600,6 +633,61 @@ impl ContactAccumulator {
                 }
             }
         }
+    }
+}
+
+/// State of the adaptive skin (module docs, "Adaptive skin"): the current
+/// trial's counts and the cost of the previous trial.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SkinTuner {
+    /// +1 (grow) or -1 (shrink): the direction of the next change.
+    dir: f64,
+    /// Builds, steps and listed-pair steps of the current trial.
+    builds: u64,
+    steps: u64,
+    pair_steps: u64,
+    /// Cost per particle-step of the previous trial (NaN before the first).
+    prev_cost: f64,
+}
+
+impl SkinTuner {
+    fn new() -> Self {
+        SkinTuner {
+            dir: 1.0,
+            builds: 0,
+            steps: 0,
+            pair_steps: 0,
+            prev_cost: f64::NAN,
+        }
+    }
+
+    /// Account for a build interval of `steps` steps with `pairs` listed
+    /// pairs; at the end of a trial, the next skin (m) from the current
+    /// one, else None. Integer counts only: the same for any thread count.
+    fn next_skin(
+        &mut self,
+        steps: u64,
+        pairs: usize,
+        n: usize,
+        skin: f64,
+        lo: f64,
+        hi: f64,
+    ) -> Option<f64> {
+        self.builds += 1;
+        self.steps += steps;
+        self.pair_steps += pairs as u64 * steps;
+        if self.builds < SKIN_TRIAL_BUILDS {
+            return None;
+        }
+        let n = n as f64;
+        let cost = (self.pair_steps as f64 + BUILD_COST_IN_PAIR_TESTS * n * self.builds as f64)
+            / (n * self.steps as f64);
+        if cost > self.prev_cost {
+            self.dir = -self.dir;
+        }
+        self.prev_cost = cost;
+        (self.builds, self.steps, self.pair_steps) = (0, 0, 0);
+        Some((skin * SKIN_STEP.powf(self.dir)).clamp(lo, hi))
     }
 }
 
@@ -1011,6 +1099,7 @@ pub struct Simulation {
     force: Vec<[f64; 3]>,
     shift: [[f64; 4]; IMAGE_TABLE],
     build_step: u64,
+    skin_tuner: SkinTuner,
     drift_stats: Vec<DriftStats>,
     pair_stats: Vec<PairStats>,
     contact_sums: ContactAccumulator,
@@ -1077,6 +1166,7 @@ impl Simulation {
             force: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step: 0,
+            skin_tuner: SkinTuner::new(),
             drift_stats: Vec::new(),
             pair_stats: Vec::new(),
             contact_sums: ContactAccumulator::default(),
@@ -1143,6 +1233,26 @@ impl Simulation {
         self.ended.steps += e.steps;
         self.build_step = self.step;
         self.update_shifts();
+    }
+
+    /// Adaptive skin, before a build: count the interval that ends and, at
+    /// the end of a trial, move the skin one step (module docs).
+    fn tune_skin(&mut self) {
+        let (d, skin) = (self.run.mean_diameter, self.nl.skin());
+        let hi = (SKIN_MAX_OVER_D * d).min(self.nl.max_skin(&self.domain) * (1.0 - 1e-9));
+        let lo = (SKIN_MIN_OVER_D * d).min(hi);
+        let steps = self.nl.steps_since_rebuild();
+        if let Some(new) =
+            self.skin_tuner
+                .next_skin(steps, self.nl.pair.len(), self.xr.len(), skin, lo, hi)
+        {
+            if new != skin {
+                // Within max_skin: cannot fail.
+                self.nl
+                    .set_skin(new, &self.domain)
+                    .expect("adaptive skin within the box limit");
+            }
+        }
     }
 
     /// Spatial sorting: renumber the working particles in the neighbour
@@ -1391,6 +1501,9 @@ impl Simulation {
                 .nl
                 .needs_rebuild(self.run.shear_rate_per_s, self.run.dt)
             {
+                if self.spec.adaptive_skin {
+                    self.tune_skin();
+                }
                 self.rebuild(parallel);
             } else {
                 self.update_shifts();
@@ -1691,6 +1804,7 @@ impl Simulation {
             },
             threads: self.threads,
             neighbor_rebuilds: self.nl.rebuilds(),
+            skin_over_d: self.nl.skin() / self.run.mean_diameter,
         }
     }
 

@@ -127,21 +127,14 @@ impl NeighborList {
         domain: &LeesEdwards,
         track_contacts: bool,
     ) -> Result<Self> {
-        let r_cut = 2.0 * r_max + skin;
-        let l = domain.length();
-        if l.iter().any(|&li| li < 2.0 * r_cut) || n > u32::MAX as usize / 2 {
+        if n > u32::MAX as usize / 2 {
             return Err(Error::InvalidParameter {
                 name: "box_size",
-                value: format!("{l:?} m"),
-                allowed: "every side at least twice the neighbour cut-off (2 R_max + skin)",
+                value: format!("{n} particles"),
+                allowed: "at most 2^31 particles",
             });
         }
-        let mut ncell = [1usize; 3];
-        let mut cell_w = [0.0; 3];
-        for k in 0..3 {
-            ncell[k] = ((l[k] / r_cut).floor() as usize).clamp(1, 1 << 10);
-            cell_w[k] = l[k] / ncell[k] as f64;
-        }
+        let (ncell, cell_w) = Self::cell_grid(r_max, skin, domain)?;
         let total = ncell[0] * ncell[1] * ncell[2];
         Ok(NeighborList {
             skin,
@@ -181,6 +174,56 @@ impl NeighborList {
     /// Skin (m).
     pub fn skin(&self) -> f64 {
         self.skin
+    }
+
+    /// The largest skin (m) for which every side of `domain` is at least
+    /// twice the cut-off `2 R_max + skin` (unique minimum image).
+    pub fn max_skin(&self, domain: &LeesEdwards) -> f64 {
+        let l = domain.length();
+        0.5 * l[0].min(l[1]).min(l[2]) - 2.0 * self.r_max
+    }
+
+    /// Change the skin (m) before a rebuild: the cells are resized for the
+    /// new cut-off, and the current list stays until the next
+    /// [`rebuild_packed`](Self::rebuild_packed) (which must follow: the
+    /// rebuild criterion uses the new skin). Fails like [`new`](Self::new)
+    /// above [`max_skin`](Self::max_skin).
+    pub fn set_skin(&mut self, skin: f64, domain: &LeesEdwards) -> Result<()> {
+        let (ncell, cell_w) = Self::cell_grid(self.r_max, skin, domain)?;
+        self.skin = skin;
+        if ncell != self.ncell {
+            let total = ncell[0] * ncell[1] * ncell[2];
+            self.cell_start = vec![0; total + 1];
+            self.stencil_cells = vec![[0; 36]; total];
+            self.stencil_codes = vec![[0; 36]; total];
+            self.stencil_len = vec![0; total];
+        }
+        self.ncell = ncell;
+        self.cell_w = cell_w;
+        // Recompute the stencils at the next build.
+        self.stencil_shift = -1;
+        Ok(())
+    }
+
+    /// Cells per side and their widths (m) for cut-off `2 r_max + skin`;
+    /// fails, naming `box_size`, when a side is shorter than twice the cut-off.
+    fn cell_grid(r_max: f64, skin: f64, domain: &LeesEdwards) -> Result<([usize; 3], [f64; 3])> {
+        let r_cut = 2.0 * r_max + skin;
+        let l = domain.length();
+        if skin.is_nan() || skin <= 0.0 || l.iter().any(|&li| li < 2.0 * r_cut) {
+            return Err(Error::InvalidParameter {
+                name: "box_size",
+                value: format!("{l:?} m"),
+                allowed: "every side at least twice the neighbour cut-off (2 R_max + skin)",
+            });
+        }
+        let mut ncell = [1usize; 3];
+        let mut cell_w = [0.0; 3];
+        for k in 0..3 {
+            ncell[k] = ((l[k] / r_cut).floor() as usize).clamp(1, 1 << 10);
+            cell_w[k] = l[k] / ncell[k] as f64;
+        }
+        Ok((ncell, cell_w))
     }
 
     /// Number of cells per side.

@@ -158,8 +158,10 @@ fn truncated_and_corrupted_checkpoints_are_errors_not_panics() {
         bad_checkpoint(Simulation::resume(scene(law), &flipped)),
         "corrupted: the checksum does not match the contents"
     );
-    let m = bad_checkpoint(Simulation::resume(scene(law), b"GFLOWCKP\x02\0\0\0"));
-    assert!(m.starts_with("checkpoint format 2"), "{m}");
+    // Format 1 (before the adaptive skin) is refused by name.
+    let m = bad_checkpoint(Simulation::resume(scene(law), b"GFLOWCKP\x01\0\0\0"));
+    assert!(m.starts_with("checkpoint format 1; "), "{m}");
+    assert!(m.ends_with("reads format 2"), "{m}");
     let m = bad_checkpoint(Simulation::resume(scene(law), b"PK\x03\x04 a zip file"));
     assert_eq!(m, "not a granflow checkpoint (wrong magic bytes)");
 }
@@ -201,4 +203,23 @@ fn payload_damage_behind_a_valid_checksum_never_panics() {
     }
     println!("{errors} damaged checkpoints refused, {ran} resumed and stepped");
     assert!(errors > 0 && ran > 0);
+}
+
+#[test]
+fn the_adaptive_skin_moves_in_these_runs_and_resumes_with_its_trial() {
+    // The resume tests above cover the adaptive skin only if it moves:
+    // check that it does in their scene, and resume in the middle of a trial.
+    let law = laws()[0];
+    let mut full = Simulation::new(scene(law)).unwrap();
+    full.step(1500).unwrap();
+    let skin = full.summary().skin_over_d;
+    assert!(skin != 0.2, "the skin never moved ({skin} D)");
+    for cut in [3, 401, 999] {
+        let mut a = Simulation::new(scene(law)).unwrap();
+        a.step(cut).unwrap();
+        let mut b = Simulation::resume(scene(law), &a.checkpoint()).unwrap();
+        b.step(1500 - cut).unwrap();
+        assert_eq!(state(&b), state(&full), "cut at {cut}");
+        assert_eq!(physics(&b.summary()), physics(&full.summary()));
+    }
 }

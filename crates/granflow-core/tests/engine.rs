@@ -480,3 +480,72 @@ fn throughput_of_the_paper_scene() {
         });
     }
 }
+
+/// Every touching pair by brute force over all pairs (minimum image).
+fn touching_pairs(sim: &Simulation) -> Vec<(usize, usize)> {
+    let (p, r) = (sim.positions(), sim.radii());
+    let mut v = Vec::new();
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let (d, _) = sim.domain().separation(&p[i], &p[j]);
+            if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() < r[i] + r[j] {
+                v.push((i, j));
+            }
+        }
+    }
+    v
+}
+
+/// Summary bits, final state bits, final skin over D and the builds of a
+/// run of `spec` on `threads` threads.
+fn tuned_run(spec: SimulationSpec, threads: usize) -> (Vec<u64>, Vec<u64>, f64, u64) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::new(spec).unwrap();
+        sim.run().unwrap();
+        // No contact is missed by the list at the tuned skin.
+        let listed: Vec<(usize, usize)> = sim.contacts().iter().map(|c| (c.i, c.j)).collect();
+        assert_eq!(listed, touching_pairs(&sim));
+        let state = sim
+            .positions()
+            .iter()
+            .chain(sim.velocities())
+            .flatten()
+            .map(|x| x.to_bits())
+            .collect();
+        let s = sim.summary();
+        (bits(&s), state, s.skin_over_d, s.neighbor_rebuilds)
+    })
+}
+
+#[test]
+fn adaptive_skin_grows_at_a_high_shear_rate_and_keeps_the_bits_deterministic() {
+    // Dense and fast (phi 0.6, S = 10^-0.5): at the fixed 0.2 D the list is
+    // rebuilt every few steps, so the tuner moves the skin up.
+    let mut spec = small(8.0, 0.6, 10f64.powf(-0.5), 0.52);
+    spec.strain = 10.0;
+    spec.max_overlap_over_radius = 1.0;
+    assert!(spec.adaptive_skin, "the default");
+    let (s1, x1, skin1, builds1) = tuned_run(spec.clone(), 1);
+    let (s2, x2, skin2, _) = tuned_run(spec.clone(), 2);
+    assert_eq!((s1, x1, skin1), (s2, x2, skin2));
+    assert!(skin1 > 0.3, "tuned skin {skin1} D");
+    // The fixed skin stays where it is and needs more builds.
+    spec.adaptive_skin = false;
+    let (_, _, skin, builds) = tuned_run(spec, 1);
+    assert_eq!(skin, 0.2);
+    assert!(builds > 3 * builds1 / 2, "fixed {builds}, tuned {builds1}");
+}
+
+#[test]
+fn adaptive_skin_stays_near_its_start_in_slow_dense_flow() {
+    // phi 0.6, S = 0.01: about 70 steps between builds at 0.2 D, where the
+    // cost C = p + B / tau is near its minimum (docs/performance.md).
+    let mut spec = small(8.0, 0.6, 0.01, 0.52);
+    spec.strain = 1.0;
+    let (_, _, skin, _) = tuned_run(spec, 1);
+    assert!((0.1..=0.35).contains(&skin), "tuned skin {skin} D");
+}

@@ -6,7 +6,7 @@
 //! arrays with their permutation, the pair list with its image codes, contact
 //! births and displacement tracking, the contact sums of the current sample
 //! interval, the completed-contact counts, every sample so far and the
-//! packing report. What it leaves out is either fixed by the spec (cells,
+//! packing report, and the adaptive skin's state. What it leaves out is either fixed by the spec (cells,
 //! stencils, masses from the radii, the time step) or scratch rewritten
 //! before it is read (pair forces, per-chunk statistics, image shifts). The
 //! random generator is used only to build the initial state, so nothing of it
@@ -170,6 +170,7 @@ impl Simulation {
             force: _,
             shift: _,
             build_step,
+            skin_tuner,
             drift_stats: _,
             pair_stats: _,
             contact_sums,
@@ -203,6 +204,20 @@ impl Simulation {
         w.f64s(vel);
         w.f64s(acc);
         w.u32_vec(perm);
+        // The adaptive skin: the list's current skin, then the trial state.
+        let SkinTuner {
+            dir,
+            builds,
+            steps,
+            pair_steps,
+            prev_cost,
+        } = *skin_tuner;
+        w.f64(nl.skin());
+        w.f64(dir);
+        w.u64(builds);
+        w.u64(steps);
+        w.u64(pair_steps);
+        w.f64(prev_cost);
         nl.save_state(&mut w);
         // The last step's pair forces: read only by `contacts()` before the
         // next step, saved so that it answers the same after a resume.
@@ -297,13 +312,23 @@ impl Simulation {
         let mut domain = LeesEdwards::new(run.box_length, run.shear_rate_per_s)?;
         domain.set_offset(offset);
         let (r_min, r_max) = radius_range(&particles.radius);
-        let mut nl = NeighborList::new(
-            n,
-            r_max,
-            spec.skin * run.mean_diameter,
-            &domain,
-            spec.track_contact_durations,
+        let skin = r.f64()?;
+        let skin_tuner = SkinTuner {
+            dir: r.f64()?,
+            builds: r.u64()?,
+            steps: r.u64()?,
+            pair_steps: r.u64()?,
+            prev_cost: r.f64()?,
+        };
+        ensure(
+            skin.is_finite()
+                && skin > 0.0
+                && (spec.adaptive_skin || skin == spec.skin * run.mean_diameter)
+                && (skin_tuner.dir == 1.0 || skin_tuner.dir == -1.0),
+            "the neighbour skin does not match the case",
         )?;
+        let mut nl = NeighborList::new(n, r_max, skin, &domain, spec.track_contact_durations)
+            .map_err(|_| Error::BadCheckpoint("the neighbour skin does not fit the box".into()))?;
         nl.load_state(&mut r)?;
         let f_pair = r.f64s::<3>()?;
         ensure(
@@ -358,6 +383,7 @@ impl Simulation {
             force: vec![[0.0; 3]; n],
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step,
+            skin_tuner,
             drift_stats: vec![DriftStats::default(); chunks],
             pair_stats: vec![PairStats::default(); chunks.max(1)],
             contact_sums,
