@@ -13,20 +13,25 @@
 //! `fix deform ... remap v` does; the image offset is `delta = gdot Ly t`.
 //!
 //! # Parallel determinism
-//! The Verlet list is a half list. The pair loop writes each pair's force on
-//! its first particle into `f_pair[p]` (pairs are independent), and a second
-//! loop gathers, for each particle, `sum_{p: i first} f_pair[p] - sum_{p: i second} f_pair[p]`
-//! in a fixed order (rows sorted by j, incidence lists sorted by pair index).
+//! The Verlet list is a half list (`i < j`). The pair loop writes each
+//! pair's force on its first particle into `f_pair[p]` (pairs are
+//! independent), and a second loop gathers, for each particle,
+//! `0 - sum_{p: i second} f_pair[p] + sum_{p: i first} f_pair[p]`, both sums
+//! in pair order (incidence lists sorted by pair index, rows sorted by j).
 //! Every floating-point operation therefore happens in the same order for any
 //! number of threads; rayon only distributes fixed-size chunks
 //! ([`PARTICLE_CHUNK`], [`PAIR_CHUNK`]), and reductions (max displacement,
-//! max overlap, counts) are order independent. With one thread the same
-//! chunk functions run in a plain loop. Each pair force is computed once
-//! (half list), at the price of one extra pass over `f_pair`.
+//! max overlap, counts) are order independent. Each pair force is computed
+//! once (half list), at the price of one extra pass over `f_pair`.
 //!
-//! On one thread the pair loop scatters `-F` to j directly and stores the
-//! pair forces only on the last evaluation of a [`Simulation::step`] call
-//! (for [`Simulation::contacts`]); the bits are the same either way.
+//! On one thread the pair loop instead scatters `-F` to j and `+F` to i as
+//! it goes: in pair order that is the same sequence of additions for every
+//! particle, so the same bits. It stores the pair forces only on the last
+//! evaluation of a [`Simulation::step`] call (for [`Simulation::contacts`]).
+//!
+//! The pair loop works in blocks of `PAIR_BLOCK` pairs: a branch-free
+//! within-reach test compacts the pairs that touch (`simd.rs`: AVX2
+//! when the CPU has it, same bits), then the forces of those pairs only.
 //!
 //! # Spatial sorting
 //! At every neighbour-list build the working arrays (positions, velocities,
@@ -687,7 +692,12 @@ impl SkinTuner {
         }
         self.prev_cost = cost;
         (self.builds, self.steps, self.pair_steps) = (0, 0, 0);
-        Some((skin * SKIN_STEP.powf(self.dir)).clamp(lo, hi))
+        let next = if self.dir > 0.0 {
+            skin * SKIN_STEP
+        } else {
+            skin / SKIN_STEP
+        };
+        Some(next.clamp(lo, hi))
     }
 }
 
@@ -1983,5 +1993,39 @@ impl Simulation {
             dom.periodize(r, v);
         }
         self.refresh_forces()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The skin walk: a trial ends every `SKIN_TRIAL_BUILDS` builds; the
+    /// skin keeps its direction while the cost falls, turns when it rises,
+    /// and stays within its bounds.
+    #[test]
+    fn the_skin_walks_downhill_and_turns_when_the_cost_rises() {
+        let mut t = SkinTuner::new();
+        let trial = |t: &mut SkinTuner, steps: u64, pairs: usize, skin: f64| {
+            let mut out = None;
+            for _ in 0..SKIN_TRIAL_BUILDS {
+                out = t.next_skin(steps, pairs, 100, skin, 0.05, 1.0);
+            }
+            out.unwrap()
+        };
+        // First trial: no previous cost, grow.
+        let s1 = trial(&mut t, 10, 500, 0.2);
+        assert_eq!(s1, 0.2 * SKIN_STEP);
+        // Cost 5 + 12 = 17 per particle-step, then cheaper (7 + 6 = 13): keep growing.
+        assert_eq!(t.prev_cost, 5.0 + 120.0 / 10.0);
+        let s2 = trial(&mut t, 20, 700, s1);
+        assert_eq!(s2, s1 * SKIN_STEP);
+        // Dearer (9 + 6 = 15 > 13): turn back.
+        let s3 = trial(&mut t, 20, 900, s2);
+        assert_eq!(s3, s2 / SKIN_STEP);
+        // At a bound the skin stays.
+        let mut t = SkinTuner::new();
+        assert_eq!(trial(&mut t, 10, 500, 0.99), 1.0);
+        assert_eq!(trial(&mut t, 10, 400, 1.0), 1.0);
     }
 }
