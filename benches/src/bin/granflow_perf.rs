@@ -7,7 +7,10 @@
 //!               [--fraction 50] [--skin auto | 0.2] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
+//!               [--parallel-min 20000]
 //! ```
+//! `--parallel-min N` sets `parallel_min_particles` (below N particles a
+//! step runs on one thread; 0 makes `--threads 2` parallel at any size).
 //! `--skin X` fixes the Verlet skin at X D; without it (or `--skin auto`)
 //! the engine tunes it from 0.2 D (`SimulationSpec::adaptive_skin`).
 //! `--max-overlap` sets `max_overlap_over_radius` (the overlap safety limit,
@@ -51,6 +54,7 @@ struct Args {
     sample_interval: u64,
     max_overlap: f64,
     mono: bool,
+    parallel_min: Option<usize>,
 }
 
 fn parse() -> std::result::Result<Args, String> {
@@ -74,6 +78,7 @@ fn parse() -> std::result::Result<Args, String> {
         sample_interval: 100,
         max_overlap: granflow_core::engine::MAX_OVERLAP_OVER_RADIUS,
         mono: false,
+        parallel_min: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -99,6 +104,7 @@ fn parse() -> std::result::Result<Args, String> {
             "--fraction" => a.fraction = num(&v)?,
             "--skin" => a.skin = if v == "auto" { None } else { Some(num(&v)?) },
             "--seed" => a.seed = num(&v)? as u64,
+            "--parallel-min" => a.parallel_min = Some(num(&v)? as usize),
             "--avg-from-strain" => a.avg_from = num(&v)?,
             "--export-lammps" => a.export = Some(v),
             "--export-final" => a.export_final = Some(v),
@@ -187,6 +193,9 @@ fn one(a: &Args, first: bool) -> Result<String> {
         spec.adaptive_skin = false;
     }
     spec.seed = a.seed;
+    if let Some(n) = a.parallel_min {
+        spec.parallel_min_particles = n;
+    }
     spec.track_contact_durations = a.track;
     spec.sample_interval = a.sample_interval;
     spec.max_overlap_over_radius = a.max_overlap;
@@ -234,7 +243,7 @@ fn one(a: &Args, first: bool) -> Result<String> {
     let out = serde_json::json!({
         "engine": "granflow",
         "law": a.law, "phi": a.phi, "s": a.s, "side": a.side,
-        "threads": rayon::current_num_threads(),
+        "threads": s.threads,
         "n_particles": s.n_particles, "steps": s.steps, "dt": run.dt,
         "strain": s.strain, "wall_seconds": s.wall_seconds,
         "particle_steps_per_second": s.particle_steps_per_second,

@@ -50,7 +50,7 @@ pub struct RunArgs {
     /// Override a case value by its dotted key, e.g. --set flow.solid_fraction=0.5 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
-    /// Worker threads [default: all cores]; results are bit-identical for any count.
+    /// Worker threads [default: all cores]; systems under 20,000 grains step on one thread (faster there); results are bit-identical for any count.
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
     /// No progress bar.

@@ -341,7 +341,10 @@ fn one_and_two_threads_give_bit_identical_physics() {
     let mut a = run_ok(&case, &one, &[&set[..], &["--threads", "1"]].concat());
     let mut b = run_ok(&case, &two, &[&set[..], &["--threads", "2"]].concat());
     assert_eq!(a["threads"], 1);
-    assert_eq!(b["threads"], 2);
+    // Below PARALLEL_MIN_PARTICLES (20,000) a step runs on one thread even
+    // in a larger pool; the core tests force the parallel path in small
+    // boxes to check its bits.
+    assert_eq!(b["threads"], 1);
     assert!(a["n_particles"].as_u64().unwrap() > 128);
     for k in COST {
         a.as_object_mut().unwrap().remove(*k);

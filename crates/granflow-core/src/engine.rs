@@ -106,6 +106,12 @@ pub(crate) const IMAGE_TABLE: usize = 64;
 pub const PARTICLE_CHUNK: usize = 128;
 /// Pairs per parallel chunk.
 pub const PAIR_CHUNK: usize = 512;
+/// Fewest particles for which a step uses several threads: below, the
+/// one-thread path (which scatters the pair forces instead of gathering
+/// them) is faster (measured on 2 cores: 1 thread 1.33x faster at 1,135
+/// particles and 1.03x at 1e4; 2 threads 1.06x faster at 3e4 and 1.27x at
+/// 1e5; docs/performance.md).
+pub const PARALLEL_MIN_PARTICLES: usize = 20_000;
 /// Adaptive skin: builds per trial of one skin value.
 pub const SKIN_TRIAL_BUILDS: u64 = 4;
 /// Adaptive skin: factor between successive skin values.
@@ -192,6 +198,10 @@ pub struct SimulationSpec {
     /// Tune the skin during the run for the fewest operations per step
     /// (module docs, "Adaptive skin"); results stay deterministic.
     pub adaptive_skin: bool,
+    /// Fewest particles for which a step uses the rayon pool (default
+    /// [`PARALLEL_MIN_PARTICLES`]); the results are the same bits either
+    /// way, only the speed differs.
+    pub parallel_min_particles: usize,
     /// Initial velocity fluctuation: standard deviation per component in
     /// units of `gdot D`.
     pub fluctuation: f64,
@@ -229,6 +239,7 @@ impl SimulationSpec {
             track_contact_durations: true,
             skin: 0.2,
             adaptive_skin: true,
+            parallel_min_particles: PARALLEL_MIN_PARTICLES,
             fluctuation: 0.1,
             packing: PackingOptions::default(),
             max_overlap_over_radius: MAX_OVERLAP_OVER_RADIUS,
@@ -1210,7 +1221,7 @@ impl Simulation {
         self.force.resize(n, [0.0; 3]);
         self.drift_stats
             .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
-        let parallel = rayon::current_num_threads() > 1;
+        let parallel = self.parallel();
         self.rebuild(parallel);
         let track = self.spec.track_contact_durations;
         let law = self.spec.law;
@@ -1243,6 +1254,13 @@ impl Simulation {
         self.ended.steps += e.steps;
         self.build_step = self.step;
         self.update_shifts();
+    }
+
+    /// Whether steps run on the rayon pool: with more than one thread and
+    /// at least `parallel_min_particles` particles (the bits are the same
+    /// either way).
+    fn parallel(&self) -> bool {
+        rayon::current_num_threads() > 1 && self.xr.len() >= self.spec.parallel_min_particles
     }
 
     /// Adaptive skin, before a build: count the interval that ends and, at
@@ -1490,7 +1508,7 @@ impl Simulation {
         if n == 0 {
             return Ok(());
         }
-        let parallel = rayon::current_num_threads() > 1;
+        let parallel = self.parallel();
         // The opening kick and drift of the first step; later ones are
         // fused into the closing pass of the step before.
         let mut drifted = self.particle_pass::<KICK_DRIFT>(parallel);
@@ -1555,7 +1573,12 @@ impl Simulation {
     /// current rayon pool; results are bit-identical for any thread count.
     pub fn step(&mut self, n: u64) -> Result<()> {
         let t0 = Instant::now();
-        self.threads = self.threads.max(rayon::current_num_threads());
+        let threads = if self.parallel() {
+            rayon::current_num_threads()
+        } else {
+            1
+        };
+        self.threads = self.threads.max(threads);
         let track = self.spec.track_contact_durations;
         let law = self.spec.law;
         let r = with_law!(law, l => if track {

@@ -20,6 +20,8 @@ fn scene(law: Law) -> SimulationSpec {
     spec.solid_fraction = 0.6;
     spec.shear_rate = 0.1;
     spec.sample_interval = 7;
+    // Several threads take the parallel path even in this small box.
+    spec.parallel_min_particles = 0;
     spec
 }
 

@@ -19,6 +19,8 @@ fn small(n: f64, phi: f64, s: f64, c: f64) -> SimulationSpec {
     spec.solid_fraction = phi;
     spec.shear_rate = s;
     spec.sample_interval = 20;
+    // Several threads take the parallel path even in these small boxes.
+    spec.parallel_min_particles = 0;
     spec
 }
 
