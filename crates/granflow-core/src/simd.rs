@@ -264,21 +264,30 @@ mod tests {
     use super::*;
     use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
 
-    /// Random pairs around contact (some exactly at reach): the AVX2 path
-    /// finds exactly the scalar path's pairs, for every block length.
-    #[test]
-    fn simd_and_scalar_find_the_same_pairs() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
+    /// Uniform numbers in [0, 1) (xorshift; deterministic).
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed ^= seed << 13;
             seed ^= seed >> 7;
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        }
+    }
+
+    /// `n` particles `[x, y, z, R]` uniform in a cube of side `side` with
+    /// radii uniform in `[r0, r0 + 0.1)`.
+    fn particles(rnd: &mut impl FnMut() -> f64, n: usize, side: f64, r0: f64) -> Vec<[f64; 4]> {
+        (0..n)
+            .map(|_| [rnd() * side, rnd() * side, rnd() * side, r0 + 0.1 * rnd()])
+            .collect()
+    }
+
+    /// Random pairs around contact (some exactly at reach): the AVX2 path
+    /// finds exactly the scalar path's pairs, for every block length.
+    #[test]
+    fn simd_and_scalar_find_the_same_pairs() {
         let n = 300;
-        let mut xr: Vec<[f64; 4]> = (0..n)
-            .map(|_| [rnd() * 3.0, rnd() * 3.0, rnd() * 3.0, 0.45 + 0.1 * rnd()])
-            .collect();
+        let mut xr = particles(&mut uniform(0x9e37_79b9_7f4a_7c15), n, 3.0, 0.45);
         // A pair exactly touching (r2 == reach^2 is not within reach).
         xr[0] = [1.0, 1.0, 1.0, 0.5];
         xr[1] = [2.0, 1.0, 1.0, 0.5];
@@ -318,17 +327,9 @@ mod tests {
     /// AVX2 candidate scan keeps exactly the scalar scan's keys, in order.
     #[test]
     fn simd_and_scalar_candidate_scans_agree() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(0x2545_f491_4f6c_dd1d);
         let n = 60;
-        let mut xr: Vec<[f64; 4]> = (0..n)
-            .map(|_| [rnd() * 2.0, rnd() * 2.0, rnd() * 2.0, 0.3 + 0.1 * rnd()])
-            .collect();
+        let mut xr = particles(&mut rnd, n, 2.0, 0.3);
         xr.extend([[f64::NAN; 4]; 3]);
         let mut runs = Vec::new();
         let mut start = 0;

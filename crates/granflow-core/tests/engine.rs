@@ -272,6 +272,16 @@ fn bits(s: &granflow_core::engine::Summary) -> Vec<u64> {
     v
 }
 
+/// Positions and velocities, bit for bit.
+fn state_bits(sim: &Simulation) -> Vec<u64> {
+    sim.positions()
+        .iter()
+        .chain(sim.velocities())
+        .flatten()
+        .map(|x| x.to_bits())
+        .collect()
+}
+
 fn run_in_pool(threads: usize) -> (Vec<u64>, Vec<u64>) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -282,14 +292,7 @@ fn run_in_pool(threads: usize) -> (Vec<u64>, Vec<u64>) {
         spec.strain = 1.5;
         let mut sim = Simulation::new(spec).unwrap();
         sim.run().unwrap();
-        let state: Vec<u64> = sim
-            .positions()
-            .iter()
-            .chain(sim.velocities())
-            .flatten()
-            .map(|x| x.to_bits())
-            .collect();
-        (bits(&sim.summary()), state)
+        (bits(&sim.summary()), state_bits(&sim))
     })
 }
 
@@ -511,15 +514,13 @@ fn tuned_run(spec: SimulationSpec, threads: usize) -> (Vec<u64>, Vec<u64>, f64, 
         // No contact is missed by the list at the tuned skin.
         let listed: Vec<(usize, usize)> = sim.contacts().iter().map(|c| (c.i, c.j)).collect();
         assert_eq!(listed, touching_pairs(&sim));
-        let state = sim
-            .positions()
-            .iter()
-            .chain(sim.velocities())
-            .flatten()
-            .map(|x| x.to_bits())
-            .collect();
         let s = sim.summary();
-        (bits(&s), state, s.skin_over_d, s.neighbor_rebuilds)
+        (
+            bits(&s),
+            state_bits(&sim),
+            s.skin_over_d,
+            s.neighbor_rebuilds,
+        )
     })
 }
 
