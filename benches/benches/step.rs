@@ -2,6 +2,9 @@
 //! at phi = 0.4, 0.6, 0.65 and S = 1e-3, 10^-0.5 with N ~ 1e3, and the
 //! linear law at phi = 0.6, S = 0.01 with N ~ 1e3, 1e4, 1e5 on 1 and 2
 //! threads. Throughput = particle-steps (one step of one particle).
+//! The engine defaults apply: the adaptive skin, and one thread below
+//! `PARALLEL_MIN_PARTICLES` (20,000) grains, so the two-thread runs at
+//! N ~ 1e3 and 1e4 step on one thread, as `granflow run` would.
 #![allow(missing_docs)]
 use std::time::Duration;
 

@@ -207,9 +207,10 @@ pub(crate) fn scan_candidates(
     }
 }
 
-/// AVX2 [`scan_candidates`]: `[o, ra] - [x_j, -R_j]` per candidate (lanes
-/// 0–2: `o - x_j`; lane 3: `ra + R_j`), four candidates transposed; keys
-/// written branch-free into reserved capacity.
+/// AVX2 [`scan_candidates`]: with `v = [o, ra]` and `b = [x_j, R_j]`,
+/// `v - b` in lanes 0–2 (`o - x_j`) and `v + b` in lane 3 (`ra + R_j`) per
+/// candidate, four candidates transposed; keys written branch-free into
+/// reserved capacity.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn scan_candidates_avx2(
