@@ -34,6 +34,9 @@ pub fn scene(law: Law, phi: f64, s: f64, side: f64) -> SimulationSpec {
     spec.shear_rate = s;
     spec.box_size = [side; 3];
     spec.track_contact_durations = false;
+    // The paper's S = 10^-0.5 points reach overlaps above R/2 (as in the
+    // sweep, configs/ji-shen-2006/sweep.toml).
+    spec.max_overlap_over_radius = 1.0;
     spec
 }
 
