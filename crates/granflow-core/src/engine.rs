@@ -949,6 +949,7 @@ struct ParticleChunk<'a> {
 #[allow(clippy::too_many_arguments)]
 fn particle_pass<const PASS: u8>(
     scattered: bool,
+    simd: bool,
     gdot: f64,
     half_ly: f64,
     half_dt: f64,
@@ -977,7 +978,22 @@ fn particle_pass<const PASS: u8>(
         &mut c.disp[..len],
     );
     let (force, inv_mass) = (&c.force[..len], &c.inv_mass[..len]);
-    for k in 0..len {
+    // The common pass of a one-thread step, four-wide (same bits).
+    let fast = if scattered && PASS == GATHER_KICK_DRIFT {
+        let k = simd::KickDrift {
+            gdot,
+            half_ly,
+            half_dt,
+            dt,
+        };
+        simd::gather_kick_drift(simd, k, force, inv_mass, vel, accel, xr, disp)
+    } else {
+        None
+    };
+    if let Some((m, c)) = fast {
+        (max2, check) = (m, c);
+    }
+    for k in 0..if fast.is_some() { 0 } else { len } {
         let (v, a, r, d, im) = (
             &mut vel[k],
             &mut accel[k],
@@ -1436,12 +1452,14 @@ impl Simulation {
         let gdot = self.domain.shear_rate();
         let half_ly = 0.5 * self.domain.length()[1];
         let f_pair = &self.f_pair;
+        let simd = simd::avx2_available();
         let row_start = &self.nl.row_start;
         let jinc_start = &self.nl.jinc_start;
         let jinc = &self.nl.jinc;
         let run = |c: usize, fr, im, v, a, x, d| {
             particle_pass::<PASS>(
                 !parallel,
+                simd,
                 gdot,
                 half_ly,
                 half_dt,

@@ -1,11 +1,12 @@
-//! The two distance tests that dominate a step, each as a portable scalar
-//! loop and, on x86-64 CPUs with AVX2 (detected at run time), four pairs
-//! per instruction:
+//! The hot loops of a step, each as a portable scalar loop and, on x86-64
+//! CPUs with AVX2 (detected at run time), four numbers per instruction:
 //! * [`reach_hits`], pass 1 of the pair kernel ([`crate::engine`]): which
 //!   listed pairs are within reach, `|r_ij|^2 < (R_i + R_j)^2` with
 //!   `r_ij = x_i - x_j - S(code)`;
 //! * [`scan_candidates`], the neighbour-list build ([`crate::neighbor`]):
-//!   which particles of a run of cells are within `R_i + R_j + skin`.
+//!   which particles of a run of cells are within `R_i + R_j + skin`;
+//! * [`gather_kick_drift`], the one-thread particle pass of a step (one
+//!   particle's three components per instruction).
 //!
 //! Both implementations give the same bits: each lane does the scalar
 //! operations in the scalar order (`d = (a - b) - s`,
@@ -258,6 +259,117 @@ unsafe fn scan_candidates_avx2(
     }
     // SAFETY: the first n entries of the spare capacity were written.
     unsafe { out.set_len(len0 + n) };
+}
+
+/// Step constants of [`gather_kick_drift`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct KickDrift {
+    /// Shear rate (1/s).
+    pub gdot: f64,
+    /// Half the box height (m).
+    pub half_ly: f64,
+    /// dt/2 and dt (s).
+    pub half_dt: f64,
+    pub dt: f64,
+}
+
+/// The engine's one-thread particle pass "gather, closing half kick,
+/// opening half kick, drift" over one chunk, with AVX2 (one particle's three
+/// components per instruction, the scalar operations in the scalar order:
+/// the same bits): `a = F / m`, `v = (v + a dt/2) + a dt/2`,
+/// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
+/// largest `|D|^2` and the finiteness check sum
+/// `sum (x + y + z) + (vx + vy + vz)`, or None without AVX2 (the caller
+/// then runs its scalar loop). Checked against the scalar pass by the
+/// engine's thread tests: one thread takes this path, several threads the
+/// scalar gather, and their results are compared to the bit.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gather_kick_drift(
+    simd: bool,
+    k: KickDrift,
+    force: &[[f64; 3]],
+    inv_mass: &[f64],
+    vel: &mut [[f64; 3]],
+    acc: &mut [[f64; 3]],
+    xr: &mut [[f64; 4]],
+    disp: &mut [[f64; 3]],
+) -> Option<(f64, f64)> {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
+        return Some(unsafe { gather_kick_drift_avx2(k, force, inv_mass, vel, acc, xr, disp) });
+    }
+    let _ = (simd, k, force, inv_mass, vel, acc, xr, disp);
+    None
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gather_kick_drift_avx2(
+    k: KickDrift,
+    force: &[[f64; 3]],
+    inv_mass: &[f64],
+    vel: &mut [[f64; 3]],
+    acc: &mut [[f64; 3]],
+    xr: &mut [[f64; 4]],
+    disp: &mut [[f64; 3]],
+) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    // `[x, y, z, 0]` from a `[f64; 3]` and back.
+    #[inline(always)]
+    fn load3(p: &[f64; 3]) -> __m256d {
+        // SAFETY: 16 bytes at p[0] and 8 at p[2], inside the array.
+        unsafe {
+            let xy = _mm_loadu_pd(p.as_ptr());
+            let z = _mm_load_sd(p.as_ptr().add(2));
+            _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy), z)
+        }
+    }
+    #[inline(always)]
+    fn store3(p: &mut [f64; 3], v: __m256d) {
+        // SAFETY: 16 bytes at p[0] and 8 at p[2], inside the array.
+        unsafe {
+            _mm_storeu_pd(p.as_mut_ptr(), _mm256_castpd256_pd128(v));
+            _mm_store_sd(p.as_mut_ptr().add(2), _mm256_extractf128_pd::<1>(v));
+        }
+    }
+    #[inline(always)]
+    fn lanes(v: __m256d) -> [f64; 4] {
+        let mut out = [0.0; 4];
+        // SAFETY: 32 bytes into a `[f64; 4]`.
+        unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
+        out
+    }
+    let len = vel.len();
+    let (force, inv_mass) = (&force[..len], &inv_mass[..len]);
+    let (acc, xr, disp) = (&mut acc[..len], &mut xr[..len], &mut disp[..len]);
+    let (h, dt) = (_mm256_set1_pd(k.half_dt), _mm256_set1_pd(k.dt));
+    let (mut max2, mut check) = (0.0f64, 0.0f64);
+    for p in 0..len {
+        let a = _mm256_mul_pd(load3(&force[p]), _mm256_set1_pd(inv_mass[p]));
+        store3(&mut acc[p], a);
+        let ah = _mm256_mul_pd(a, h);
+        let v = _mm256_add_pd(_mm256_add_pd(load3(&vel[p]), ah), ah);
+        // SAFETY: a whole `[f64; 4]` (32 bytes).
+        let r = unsafe { _mm256_loadu_pd(xr[p].as_ptr()) };
+        let u = k.gdot * (xr[p][1] - k.half_ly);
+        let peculiar = _mm256_sub_pd(v, _mm256_set_pd(0.0, 0.0, 0.0, u));
+        let d = _mm256_add_pd(load3(&disp[p]), _mm256_mul_pd(peculiar, dt));
+        // Lane 3 of v is 0: the radius R + 0 dt stays R.
+        let r = _mm256_add_pd(r, _mm256_mul_pd(v, dt));
+        // SAFETY: a whole `[f64; 4]` (32 bytes).
+        unsafe { _mm256_storeu_pd(xr[p].as_mut_ptr(), r) };
+        store3(&mut vel[p], v);
+        store3(&mut disp[p], d);
+        let dd = lanes(_mm256_mul_pd(d, d));
+        let d2 = dd[0] + dd[1] + dd[2];
+        if d2 > max2 {
+            max2 = d2;
+        }
+        let (rl, vl) = (lanes(r), lanes(v));
+        check += (rl[0] + rl[1] + rl[2]) + (vl[0] + vl[1] + vl[2]);
+    }
+    (max2, check)
 }
 
 #[cfg(test)]
