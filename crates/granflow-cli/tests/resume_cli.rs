@@ -221,13 +221,19 @@ fn interrupted_run(out: &Path) {
     let child = spawn(&args(out, &["--set", "run.strain=100000"]));
     wait_for(&out.join("run.h5.partial"));
     std::thread::sleep(Duration::from_millis(300));
+    terminate(child);
+    assert!(out.join("checkpoint.gfck").exists());
+}
+
+/// SIGTERM to a running `granflow run`; it must exit with status 130.
+fn terminate(child: std::process::Child) -> std::process::Output {
     Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
         .expect("kill runs");
     let o = child.wait_with_output().expect("exits");
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
-    assert!(out.join("checkpoint.gfck").exists());
+    o
 }
 
 #[test]
@@ -302,12 +308,7 @@ fn damaged_or_foreign_checkpoints_exit_2_and_change_nothing() {
     a.push("--resume");
     let child = spawn(&a);
     std::thread::sleep(Duration::from_millis(700));
-    Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .expect("kill runs");
-    let o = child.wait_with_output().expect("exits");
-    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    let o = terminate(child);
     assert!(
         stderr(&o).contains("warning: cannot read the snapshots of ")
             && stderr(&o).contains("the resumed run.h5 lacks the snapshots before step"),

@@ -656,8 +656,8 @@ impl ContactAccumulator {
 /// trial's counts and the cost of the previous trial.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct SkinTuner {
-    /// +1 (grow) or -1 (shrink): the direction of the next change.
-    dir: f64,
+    /// The direction of the next change: grow (else shrink).
+    grow: bool,
     /// Builds, steps and listed-pair steps of the current trial.
     builds: u64,
     steps: u64,
@@ -669,7 +669,7 @@ struct SkinTuner {
 impl SkinTuner {
     fn new() -> Self {
         SkinTuner {
-            dir: 1.0,
+            grow: true,
             builds: 0,
             steps: 0,
             pair_steps: 0,
@@ -699,11 +699,11 @@ impl SkinTuner {
         let cost = (self.pair_steps as f64 + BUILD_COST_IN_PAIR_TESTS * n * self.builds as f64)
             / (n * self.steps as f64);
         if cost > self.prev_cost {
-            self.dir = -self.dir;
+            self.grow = !self.grow;
         }
         self.prev_cost = cost;
         (self.builds, self.steps, self.pair_steps) = (0, 0, 0);
-        let next = if self.dir > 0.0 {
+        let next = if self.grow {
             skin * SKIN_STEP
         } else {
             skin / SKIN_STEP
@@ -990,10 +990,14 @@ fn particle_pass<const PASS: u8>(
     } else {
         None
     };
-    if let Some((m, c)) = fast {
-        (max2, check) = (m, c);
-    }
-    for k in 0..if fast.is_some() { 0 } else { len } {
+    let scalar_len = match fast {
+        Some((m, c)) => {
+            (max2, check) = (m, c);
+            0
+        }
+        None => len,
+    };
+    for k in 0..scalar_len {
         let (v, a, r, d, im) = (
             &mut vel[k],
             &mut accel[k],

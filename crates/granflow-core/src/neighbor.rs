@@ -753,6 +753,8 @@ impl RowCtx<'_> {
     fn rows(&self, first: usize, n: usize, out: &mut Vec<u64>, counts: &mut Vec<u32>) {
         out.clear();
         counts.clear();
+        // The candidate runs of one particle (sorted path), reused.
+        let mut runs = [crate::simd::CandidateRun::default(); 36];
         for i in first..(first + BUILD_CHUNK).min(n) {
             let ci = self.cell_of[i] as usize;
             let len = self.stencil_len[ci] as usize;
@@ -766,7 +768,6 @@ impl RowCtx<'_> {
                 // cells of lower index hold only j < i. Consecutive stencil
                 // cells with the same image code (neighbours in z) are one
                 // contiguous run of candidates.
-                let mut runs = [crate::simd::CandidateRun::default(); 36];
                 let mut n_runs = 0;
                 for (&c, &code) in cells.iter().zip(codes) {
                     let c = c as usize;
@@ -803,11 +804,7 @@ impl RowCtx<'_> {
                     let sh = &self.shifts[code as usize % IMAGE_CODES];
                     let o = [a[0] - sh[0], a[1] - sh[1], a[2] - sh[2]];
                     for (&j, b) in self.cell_sorted[s..e].iter().zip(&self.sorted_xr[s..e]) {
-                        let d = [o[0] - b[0], o[1] - b[1], o[2] - b[2]];
-                        let reach = ra + b[3];
-                        if (j as usize) > i
-                            && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
-                        {
+                        if (j as usize) > i && crate::simd::within_cutoff(o, ra, b) {
                             out.push(((j as u64) << 8) | code as u64);
                         }
                     }

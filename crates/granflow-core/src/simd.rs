@@ -199,13 +199,20 @@ pub(crate) fn scan_candidates(
     let _ = simd;
     for r in runs {
         for (b, j) in sorted_xr[r.start..r.end].iter().zip(r.start as u64..) {
-            let d = [r.o[0] - b[0], r.o[1] - b[1], r.o[2] - b[2]];
-            let reach = ra + b[3];
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+            if within_cutoff(r.o, ra, b) {
                 out.push((j << 8) | r.code as u64);
             }
         }
     }
+}
+
+/// The build's scalar test for one candidate `b = [x_j, R_j]`:
+/// `|o - x_j|^2 < (ra + R_j)^2` (the order the AVX2 lanes follow).
+#[inline(always)]
+pub(crate) fn within_cutoff(o: [f64; 3], ra: f64, b: &[f64; 4]) -> bool {
+    let d = [o[0] - b[0], o[1] - b[1], o[2] - b[2]];
+    let reach = ra + b[3];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
 }
 
 /// AVX2 [`scan_candidates`]: with `v = [o, ra]` and `b = [x_j, R_j]`,

@@ -206,14 +206,14 @@ impl Simulation {
         w.u32_vec(perm);
         // The adaptive skin: the list's current skin, then the trial state.
         let SkinTuner {
-            dir,
+            grow,
             builds,
             steps,
             pair_steps,
             prev_cost,
         } = *skin_tuner;
         w.f64(nl.skin());
-        w.f64(dir);
+        w.bool(grow);
         w.u64(builds);
         w.u64(steps);
         w.u64(pair_steps);
@@ -314,7 +314,7 @@ impl Simulation {
         let (r_min, r_max) = radius_range(&particles.radius);
         let skin = r.f64()?;
         let skin_tuner = SkinTuner {
-            dir: r.f64()?,
+            grow: r.bool()?,
             builds: r.u64()?,
             steps: r.u64()?,
             pair_steps: r.u64()?,
@@ -323,8 +323,7 @@ impl Simulation {
         ensure(
             skin.is_finite()
                 && skin > 0.0
-                && (spec.adaptive_skin || skin == spec.skin * run.mean_diameter)
-                && (skin_tuner.dir == 1.0 || skin_tuner.dir == -1.0),
+                && (spec.adaptive_skin || skin == spec.skin * run.mean_diameter),
             "the neighbour skin does not match the case",
         )?;
         let mut nl = NeighborList::new(n, r_max, skin, &domain, spec.track_contact_durations)
