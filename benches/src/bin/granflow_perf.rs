@@ -7,8 +7,10 @@
 //!               [--fraction 50] [--skin auto | 0.2] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
-//!               [--parallel-min 20000]
+//!               [--parallel-min 20000] [--force-block 4096]
 //! ```
+//! `--force-block N` sets `force_block_particles` (particles per force
+//! block, a multiple of 128; engine docs, "Parallel determinism").
 //! `--parallel-min N` sets `parallel_min_particles` (below N particles a
 //! step runs on one thread; 0 makes `--threads 2` parallel at any size).
 //! `--skin X` fixes the Verlet skin at X D; without it (or `--skin auto`)
@@ -55,6 +57,7 @@ struct Args {
     max_overlap: f64,
     mono: bool,
     parallel_min: Option<usize>,
+    force_block: Option<usize>,
 }
 
 fn parse() -> std::result::Result<Args, String> {
@@ -79,6 +82,7 @@ fn parse() -> std::result::Result<Args, String> {
         max_overlap: granflow_core::engine::MAX_OVERLAP_OVER_RADIUS,
         mono: false,
         parallel_min: None,
+        force_block: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -105,6 +109,7 @@ fn parse() -> std::result::Result<Args, String> {
             "--skin" => a.skin = if v == "auto" { None } else { Some(num(&v)?) },
             "--seed" => a.seed = num(&v)? as u64,
             "--parallel-min" => a.parallel_min = Some(num(&v)? as usize),
+            "--force-block" => a.force_block = Some(num(&v)? as usize),
             "--avg-from-strain" => a.avg_from = num(&v)?,
             "--export-lammps" => a.export = Some(v),
             "--export-final" => a.export_final = Some(v),
@@ -195,6 +200,9 @@ fn one(a: &Args, first: bool) -> Result<String> {
     spec.seed = a.seed;
     if let Some(n) = a.parallel_min {
         spec.parallel_min_particles = n;
+    }
+    if let Some(n) = a.force_block {
+        spec.force_block_particles = n;
     }
     spec.track_contact_durations = a.track;
     spec.sample_interval = a.sample_interval;

@@ -24,8 +24,10 @@
 
 use crate::error::{Error, Result};
 
-/// Version of the checkpoint layout.
-pub const CHECKPOINT_FORMAT: u32 = 2;
+/// Version of the checkpoint layout. 3: the spec gained
+/// `force_block_particles` (the force summation order); 2: the adaptive
+/// skin.
+pub const CHECKPOINT_FORMAT: u32 = 3;
 /// The granflow version written into (and required of) checkpoints.
 pub const GRANFLOW_VERSION: &str = env!("CARGO_PKG_VERSION");
 /// First bytes of every checkpoint.

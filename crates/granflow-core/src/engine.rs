@@ -13,21 +13,26 @@
 //! `fix deform ... remap v` does; the image offset is `delta = gdot Ly t`.
 //!
 //! # Parallel determinism
-//! The Verlet list is a half list (`i < j`). The pair loop writes each
-//! pair's force on its first particle into `f_pair[p]` (pairs are
-//! independent), and a second loop gathers, for each particle,
-//! `0 - sum_{p: i second} f_pair[p] + sum_{p: i first} f_pair[p]`, both sums
-//! in pair order (incidence lists sorted by pair index, rows sorted by j).
-//! Every floating-point operation therefore happens in the same order for any
-//! number of threads; rayon only distributes fixed-size chunks
-//! ([`PARTICLE_CHUNK`], [`PAIR_CHUNK`]), and reductions (max displacement,
-//! max overlap, counts) are order independent. Each pair force is computed
-//! once (half list), at the price of one extra pass over `f_pair`.
-//!
-//! On one thread the pair loop instead scatters `-F` to j and `+F` to i as
-//! it goes: in pair order that is the same sequence of additions for every
-//! particle, so the same bits. It stores the pair forces only on the last
-//! evaluation of a [`Simulation::step`] call (for [`Simulation::contacts`]).
+//! The Verlet list is a half list (`i < j`, rows sorted by j) over particles
+//! numbered in cell order. The particles are cut into force blocks of
+//! [`SimulationSpec::force_block_particles`] consecutive particles (a fixed
+//! size, never derived from the thread count). The pair loop of a block
+//! scatters each force as it goes: `+F` to i (always in the block), `-F` to
+//! j when j is in the block too, and otherwise a halo entry `(j, F)` into
+//! the bucket (this block, j's block). The gather of a block then subtracts
+//! the halo entries aimed at it, source blocks in order and pair order
+//! within each. So the force on particle k is
+//! `0 - sum_{p: k second, same block} F_p + sum_{p: k first} F_p`, both in
+//! pair order, then `- F_p` for every `p: k second, earlier block`, in pair
+//! order. Every floating-point operation happens in the same order for any
+//! number of threads: rayon only distributes whole blocks (pair forces,
+//! gather, kick and drift), and the statistics of fixed chunks of
+//! [`PARTICLE_CHUNK`] particles (virial, overlaps, counts, largest
+//! displacement) are reduced in chunk order. Each pair force is computed
+//! once (half list). With a single block (fewer particles than a block, as
+//! in the paper's scene) there are no halo entries at all. The pair forces
+//! themselves are stored only on the last evaluation of a
+//! [`Simulation::step`] call (for [`Simulation::contacts`]).
 //!
 //! The pair loop works in blocks of `PAIR_BLOCK` pairs: a branch-free
 //! within-reach test compacts the pairs that touch (`simd.rs`: AVX2
@@ -102,10 +107,13 @@ mod checkpoint;
 /// that a masked code needs no bounds check).
 pub(crate) const IMAGE_TABLE: usize = 64;
 
-/// Particles per parallel chunk (fixed, so results do not depend on threads).
+/// Particles per statistics chunk (fixed, so results do not depend on threads).
 pub const PARTICLE_CHUNK: usize = 128;
-/// Pairs per parallel chunk.
-pub const PAIR_CHUNK: usize = 512;
+/// Default of [`SimulationSpec::force_block_particles`]: particles per force
+/// block (module docs, "Parallel determinism"). At 1e5 particles that is 25
+/// blocks (work for two threads in balance) of about 1.6 cell planes each
+/// (a third of the pairs cross a block boundary; docs/performance.md).
+pub const FORCE_BLOCK_PARTICLES: usize = 4096;
 /// Fewest particles for which a step uses several threads: below, the
 /// one-thread path (which scatters the pair forces instead of gathering
 /// them) is faster (measured on 2 cores: 1 thread 1.33x faster at 1,135
@@ -202,6 +210,13 @@ pub struct SimulationSpec {
     /// [`PARALLEL_MIN_PARTICLES`]); the results are the same bits either
     /// way, only the speed differs.
     pub parallel_min_particles: usize,
+    /// Particles per force block (module docs, "Parallel determinism"), a
+    /// positive multiple of [`PARTICLE_CHUNK`] (default
+    /// [`FORCE_BLOCK_PARTICLES`]). It fixes the order of the force
+    /// summation, so it changes the last bits of a run with more particles
+    /// than one block (never the physics), and it does not depend on the
+    /// thread count.
+    pub force_block_particles: usize,
     /// Initial velocity fluctuation: standard deviation per component in
     /// units of `gdot D`.
     pub fluctuation: f64,
@@ -240,6 +255,7 @@ impl SimulationSpec {
             skin: 0.2,
             adaptive_skin: true,
             parallel_min_particles: PARALLEL_MIN_PARTICLES,
+            force_block_particles: FORCE_BLOCK_PARTICLES,
             fluctuation: 0.1,
             packing: PackingOptions::default(),
             max_overlap_over_radius: MAX_OVERLAP_OVER_RADIUS,
@@ -270,6 +286,14 @@ impl SimulationSpec {
                 "skin",
                 self.skin,
                 "a fraction of D in (0, 1]",
+            ));
+        }
+        let b = self.force_block_particles;
+        if b == 0 || b % PARTICLE_CHUNK != 0 {
+            return Err(Error::invalid(
+                "force_block_particles",
+                b as f64,
+                "a positive multiple of 128 (PARTICLE_CHUNK)",
             ));
         }
         non_negative("fluctuation", self.fluctuation)?;
@@ -733,11 +757,20 @@ struct PairCtx<'a, L> {
     max_overlap: f64,
     /// Use the AVX2 within-reach test ([`crate::simd`]; same bits).
     simd: bool,
-    /// Store each pair force in `f_pair`. Always with several threads (the
-    /// gather reads them); on one thread only on the last evaluation of a
+    /// Store each pair force in `f_pair`: only on the last evaluation of a
     /// call (for [`Simulation::contacts`]), which halves the memory traffic
     /// of the pair loop at large N.
     store: bool,
+    /// Particles per force block.
+    block: usize,
+}
+
+/// One force on a particle of a later force block (module docs, "Parallel
+/// determinism"): subtracted from particle `k` by the gather of its block.
+#[derive(Debug, Clone, Copy)]
+struct Halo {
+    k: u32,
+    f: [f64; 3],
 }
 
 /// Listed pairs filtered per block of [`pair_rows`]: the within-reach test
@@ -746,24 +779,26 @@ struct PairCtx<'a, L> {
 /// the unpredictable "touching?" branch of a fused loop disappears.
 pub(crate) const PAIR_BLOCK: usize = 256;
 
-/// Pair forces of the rows `rows` of the half list. `births` and `f_pair`
-/// are the slices of those rows' pairs; pairs out of reach get a zero force
-/// in `f_pair` when it is stored.
-///
-/// With `SCATTER` (one thread) each force is also added to the whole force
-/// array `force`: `-F` to its second particle and `+F` to its first, in pair
-/// order. As every pair has `i < j`, particle i then sums
-/// `0 - sum_{p: i second} F_p + sum_{p: i first} F_p` with both sums in
-/// pair order: exactly what [`particle_pass`] gathers from `f_pair` on
-/// several threads (where `force` is not used), so both give the same bits.
+/// Pair forces of the rows `rows` (inside force block `base / block`) of
+/// the half list, scattered as they are computed (module docs, "Parallel
+/// determinism"): `+F` to i and `-F` to j in `force`, which holds this
+/// block's particles from `base` followed by the next block's (see
+/// [`force_layout`]); a j of a later block gets the halo entry `(j, F)` in
+/// `halo[j / block]` (the buckets of this block). Without `BLOCKED` (a
+/// single block) j is always in `force`. Pairs are visited in pair order. `births` and `f_pair` are the slices of these
+/// rows' pairs; with `ctx.store` every pair force is also stored in
+/// `f_pair` (zero out of reach).
 ///
 /// Two passes per block of [`PAIR_BLOCK`] pairs: (1) the within-reach test
 /// `|r_ij| < R_i + R_j`, compacting the indices of the pairs that pass
 /// (branch-free); (2) the forces of those pairs, in pair order.
-fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: bool>(
+#[allow(clippy::too_many_arguments)]
+fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool>(
     ctx: &PairCtx<'_, L>,
     rows: std::ops::Range<usize>,
+    base: usize,
     force: &mut [[f64; 3]],
+    halo: &mut [Vec<Halo>],
     f_pair: &mut [[f64; 3]],
     births: &mut [u64],
 ) -> PairStats {
@@ -839,7 +874,21 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const SCATTER: bool, const CLAMP: 
             if ctx.store {
                 f_pair[q] = f;
             }
-            if SCATTER {
+            if BLOCKED {
+                // j > i >= base: j is in this block or the next one iff
+                // j - base < force.len().
+                if let Some(o) = force.get_mut(j - base) {
+                    o[0] -= f[0];
+                    o[1] -= f[1];
+                    o[2] -= f[2];
+                } else {
+                    halo[j / ctx.block].push(Halo { k: j as u32, f });
+                }
+                let o = &mut force[i - base];
+                o[0] += f[0];
+                o[1] += f[1];
+                o[2] += f[2];
+            } else {
                 let o = &mut force[j];
                 o[0] -= f[0];
                 o[1] -= f[1];
@@ -931,7 +980,7 @@ const KICK_DRIFT: u8 = 3;
 /// Arrays of one chunk of particles for [`particle_pass`].
 struct ParticleChunk<'a> {
     first: usize,
-    /// The summed forces (only read when scattered, one thread).
+    /// The summed forces (read by the gathering passes).
     force: &'a [[f64; 3]],
     inv_mass: &'a [f64],
     vel: &'a mut [[f64; 3]],
@@ -940,24 +989,17 @@ struct ParticleChunk<'a> {
     disp: &'a mut [[f64; 3]],
 }
 
-/// Gather the pair forces of a chunk of particles (`0 - sum_{p: i second}
-/// f_pair[p] + sum_{p: i first} f_pair[p]`, incidence lists and rows in pair
-/// order; or, `scattered`, the summed force array), kick, and drift the
-/// unwrapped positions, accumulating the non-affine displacements (module
-/// docs of [`crate::neighbor`]); returns the chunk's largest displacement
-/// and its first non-finite particle.
-#[allow(clippy::too_many_arguments)]
+/// Turn the summed forces of a chunk of particles into accelerations, kick,
+/// and drift the unwrapped positions, accumulating the non-affine
+/// displacements (module docs of [`crate::neighbor`]), as `PASS` says;
+/// returns the chunk's largest displacement and its first non-finite
+/// particle.
 fn particle_pass<const PASS: u8>(
-    scattered: bool,
     simd: bool,
     gdot: f64,
     half_ly: f64,
     half_dt: f64,
     dt: f64,
-    f_pair: &[[f64; 3]],
-    row_start: &[u32],
-    jinc_start: &[u32],
-    jinc: &[u32],
     c: ParticleChunk<'_>,
 ) -> DriftStats {
     use crate::integrate::{drift, kick};
@@ -978,8 +1020,8 @@ fn particle_pass<const PASS: u8>(
         &mut c.disp[..len],
     );
     let (force, inv_mass) = (&c.force[..len], &c.inv_mass[..len]);
-    // The common pass of a one-thread step, four-wide (same bits).
-    let fast = if scattered && PASS == GATHER_KICK_DRIFT {
+    // The common pass of a step, four-wide (same bits).
+    let fast = if PASS == GATHER_KICK_DRIFT {
         let k = simd::KickDrift {
             gdot,
             half_ly,
@@ -1005,25 +1047,8 @@ fn particle_pass<const PASS: u8>(
             &mut disp[k],
             inv_mass[k],
         );
-        let i = c.first + k;
         if gather {
-            let f = if scattered {
-                force[k]
-            } else {
-                let mut f = [0.0f64; 3];
-                for &p in &jinc[jinc_start[i] as usize..jinc_start[i + 1] as usize] {
-                    let fp = &f_pair[p as usize];
-                    f[0] -= fp[0];
-                    f[1] -= fp[1];
-                    f[2] -= fp[2];
-                }
-                for fp in &f_pair[row_start[i] as usize..row_start[i + 1] as usize] {
-                    f[0] += fp[0];
-                    f[1] += fp[1];
-                    f[2] += fp[2];
-                }
-                f
-            };
+            let f = force[k];
             a[0] = f[0] * im;
             a[1] = f[1] * im;
             a[2] = f[2] * im;
@@ -1062,34 +1087,110 @@ fn particle_pass<const PASS: u8>(
     st
 }
 
-/// Pair forces of chunks `lo..hi` (of [`PARTICLE_CHUNK`] rows) on the rayon
-/// pool: recursive halving at chunk boundaries, so the pair forces and
-/// per-chunk statistics do not depend on the number of threads, and nothing
-/// is allocated. `f_pair`, `births` and `stats` start at chunk `lo`.
-fn pair_chunks_parallel<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
+/// Layout of [`Simulation`]'s force array for `n` particles in blocks of
+/// `block` (module docs, "Parallel determinism"): its length and the
+/// offset of block 0's own part. Block `b` accumulates into the
+/// `2 block` entries from `block + 2 b block`: first its own particles, then
+/// the next block's (the last block has only its own part). So the pair
+/// loop of a block writes one slice, `force[block..].chunks_mut(2 block)`,
+/// and the gather of block `c` reads `force.chunks_mut(2 block)`: the
+/// forces on it from block `c - 1`, then its own (the first `block` entries
+/// are zero, "from block -1").
+fn force_layout(n: usize, block: usize) -> usize {
+    let nb = n.div_ceil(block).max(1);
+    let last = n - (nb - 1) * block;
+    block * (2 * nb - 1) + last
+}
+
+/// Complete the forces `own` of block `c` (particles from `c * block`):
+/// add `prev`, the forces on them from block `c - 1`, then subtract the halo
+/// entries aimed at them, source blocks in order and each bucket in pair
+/// order (module docs, "Parallel determinism"). `halo` holds every block's
+/// row of buckets (`nb` each).
+fn merge_halo(
+    halo: &[Vec<Halo>],
+    nb: usize,
+    c: usize,
+    block: usize,
+    prev: &[[f64; 3]],
+    own: &mut [[f64; 3]],
+) {
+    let m = own.len();
+    for (o, p) in own
+        .as_flattened_mut()
+        .iter_mut()
+        .zip(&prev[..m].as_flattened()[..3 * m])
+    {
+        *o += *p;
+    }
+    let base = c * block;
+    for b in 0..c {
+        for e in &halo[b * nb + c] {
+            let o = &mut own[e.k as usize - base];
+            o[0] -= e.f[0];
+            o[1] -= e.f[1];
+            o[2] -= e.f[2];
+        }
+    }
+}
+
+/// Pair forces of force blocks `lo..hi` (module docs, "Parallel
+/// determinism"), on the rayon pool with `parallel` (recursive halving at
+/// block boundaries; nothing is allocated), else in order: the same
+/// operations either way. `force` (from block `lo`'s own part, see
+/// [`force_layout`]), `f_pair`, `births`, `stats` (one per chunk of
+/// [`PARTICLE_CHUNK`]) and `halo` (`nb` buckets per block) start at block
+/// `lo`.
+#[allow(clippy::too_many_arguments)]
+fn pair_blocks<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
+    parallel: bool,
     lo: usize,
     hi: usize,
+    force: &mut [[f64; 3]],
     f_pair: &mut [[f64; 3]],
     births: &mut [u64],
     stats: &mut [PairStats],
+    halo: &mut [Vec<Halo>],
 ) {
-    let n = ctx.xr.len();
+    let (n, block, rs) = (ctx.xr.len(), ctx.block, ctx.row_start);
+    let nb = n.div_ceil(block);
     if hi - lo == 1 {
-        let rows = lo * PARTICLE_CHUNK..(hi * PARTICLE_CHUNK).min(n);
-        stats[0] = pair_rows::<L, TRACK, false, CLAMP>(ctx, rows, &mut [], f_pair, births);
+        let base = lo * block;
+        force.as_flattened_mut().fill(0.0);
+        halo.iter_mut().for_each(Vec::clear);
+        let (mut f_rest, mut b_rest) = (f_pair, births);
+        for (k, st) in stats.iter_mut().enumerate() {
+            let first = base + k * PARTICLE_CHUNK;
+            let rows = first..(first + PARTICLE_CHUNK).min(n);
+            let len = (rs[rows.end] - rs[rows.start]) as usize;
+            let (fp, f_tail) = std::mem::take(&mut f_rest).split_at_mut(len);
+            f_rest = f_tail;
+            let (b, b_tail) = std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
+            b_rest = b_tail;
+            *st = if nb > 1 {
+                pair_rows::<L, TRACK, CLAMP, true>(ctx, rows, base, force, halo, fp, b)
+            } else {
+                pair_rows::<L, TRACK, CLAMP, false>(ctx, rows, base, force, halo, fp, b)
+            };
+        }
         return;
     }
     let mid = (lo + hi) / 2;
-    let rs = ctx.row_start;
-    let split_pair = (rs[mid * PARTICLE_CHUNK] - rs[lo * PARTICLE_CHUNK]) as usize;
+    let split_pair = (rs[mid * block] - rs[lo * block]) as usize;
+    let (f0, f1) = force.split_at_mut((mid - lo) * 2 * block);
     let (p0, p1) = f_pair.split_at_mut(split_pair);
     let (b0, b1) = births.split_at_mut(if TRACK { split_pair } else { 0 });
-    let (s0, s1) = stats.split_at_mut(mid - lo);
-    rayon::join(
-        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, lo, mid, p0, b0, s0),
-        || pair_chunks_parallel::<L, TRACK, CLAMP>(ctx, mid, hi, p1, b1, s1),
-    );
+    let (s0, s1) = stats.split_at_mut((mid - lo) * block / PARTICLE_CHUNK);
+    let (h0, h1) = halo.split_at_mut((mid - lo) * nb);
+    let mut left = || pair_blocks::<L, TRACK, CLAMP>(ctx, parallel, lo, mid, f0, p0, b0, s0, h0);
+    let mut right = || pair_blocks::<L, TRACK, CLAMP>(ctx, parallel, mid, hi, f1, p1, b1, s1, h1);
+    if parallel {
+        rayon::join(left, right);
+    } else {
+        left();
+        right();
+    }
 }
 
 /// Call `$body` with `$l` bound to the concrete law inside `$law` (one match per call).
@@ -1134,10 +1235,12 @@ pub struct Simulation {
     perm: Vec<u32>,
     /// Smallest radius (m).
     r_min: f64,
+    /// The pair forces, stored on the last evaluation of a call.
     f_pair: Vec<[f64; 3]>,
-    /// Summed pair forces per particle (one thread: the pair loop scatters
-    /// into it; several threads gather from `f_pair` instead).
+    /// Summed pair forces per particle, per force block ([`force_layout`]).
     force: Vec<[f64; 3]>,
+    /// Halo buckets, `[source block][target block]` flattened.
+    halo: Vec<Vec<Halo>>,
     shift: [[f64; 4]; IMAGE_TABLE],
     build_step: u64,
     skin_tuner: SkinTuner,
@@ -1205,6 +1308,7 @@ impl Simulation {
             r_min: 0.0,
             f_pair: Vec::new(),
             force: Vec::new(),
+            halo: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step: 0,
             skin_tuner: SkinTuner::new(),
@@ -1238,7 +1342,8 @@ impl Simulation {
         self.vel.clear();
         self.vel
             .extend(self.perm.iter().map(|&o| p.velocity[o as usize]));
-        self.force.resize(n, [0.0; 3]);
+        self.force
+            .resize(force_layout(n, self.spec.force_block_particles), [0.0; 3]);
         self.drift_stats
             .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
         let parallel = self.parallel();
@@ -1259,14 +1364,22 @@ impl Simulation {
     /// the neighbour list from it.
     fn rebuild(&mut self, parallel: bool) {
         let dom = self.domain;
-        for (r, v) in self.xr.iter_mut().zip(self.vel.iter_mut()) {
+        let wrap = |(r, v): (&mut [f64; 4], &mut [f64; 3])| {
             let mut p = [r[0], r[1], r[2]];
             dom.periodize(&mut p, v);
             r[0] = p[0];
             r[1] = p[1];
             r[2] = p[2];
+        };
+        if parallel {
+            self.xr
+                .par_iter_mut()
+                .zip(self.vel.par_iter_mut())
+                .for_each(wrap);
+        } else {
+            self.xr.iter_mut().zip(self.vel.iter_mut()).for_each(wrap);
         }
-        self.sort_by_cell();
+        self.sort_by_cell(parallel);
         let e = self
             .nl
             .rebuild_packed(&self.domain, &self.xr, self.step, parallel);
@@ -1307,22 +1420,26 @@ impl Simulation {
     /// list's cell order (contiguous cells, so a row's neighbours are near
     /// in memory at any N), carrying the contact birth steps over to the
     /// new numbering. Deterministic (serial counting sort).
-    fn sort_by_cell(&mut self) {
+    fn sort_by_cell(&mut self, parallel: bool) {
         let order = self.nl.cell_order(&self.xr);
         if order.iter().enumerate().all(|(k, &o)| k == o as usize) {
             return;
         }
-        fn gather<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let new: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
+        fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], parallel: bool) {
+            let new: Vec<T> = if parallel {
+                order.par_iter().map(|&o| v[o as usize]).collect()
+            } else {
+                order.iter().map(|&o| v[o as usize]).collect()
+            };
             *v = new;
         }
         let order = order.to_vec();
-        gather(&mut self.xr, &order);
-        gather(&mut self.vel, &order);
-        gather(&mut self.acc, &order);
-        gather(&mut self.mass, &order);
-        gather(&mut self.inv_mass, &order);
-        gather(&mut self.perm, &order);
+        gather(&mut self.xr, &order, parallel);
+        gather(&mut self.vel, &order, parallel);
+        gather(&mut self.acc, &order, parallel);
+        gather(&mut self.mass, &order, parallel);
+        gather(&mut self.inv_mass, &order, parallel);
+        gather(&mut self.perm, &order, parallel);
         let mut new_of_old = vec![0u32; order.len()];
         for (k, &o) in order.iter().enumerate() {
             new_of_old[o as usize] = k as u32;
@@ -1385,35 +1502,22 @@ impl Simulation {
             max_overlap: self.spec.max_overlap_over_radius,
             simd: simd::avx2_available(),
             store,
+            block: self.spec.force_block_particles,
         };
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
-        if parallel {
-            let (fp, st) = (&mut self.f_pair, &mut self.pair_stats[..n_chunks]);
-            if ctx.clamped {
-                pair_chunks_parallel::<L, TRACK, true>(&ctx, 0, n_chunks, fp, births, st);
-            } else {
-                pair_chunks_parallel::<L, TRACK, false>(&ctx, 0, n_chunks, fp, births, st);
-            }
+        let nb = n.div_ceil(ctx.block);
+        self.halo.resize_with(nb * nb, Vec::new);
+        self.force.resize(force_layout(n, ctx.block), [0.0; 3]);
+        let (fo, fp, st, h) = (
+            &mut self.force[ctx.block..],
+            &mut self.f_pair[..],
+            &mut self.pair_stats[..n_chunks],
+            &mut self.halo[..nb * nb],
+        );
+        if ctx.clamped {
+            pair_blocks::<L, TRACK, true>(&ctx, parallel, 0, nb, fo, fp, births, st, h);
         } else {
-            // One thread: scatter into the force array (same bits).
-            self.force.iter_mut().for_each(|f| *f = [0.0; 3]);
-            let rs = &self.nl.row_start;
-            let mut f_rest: &mut [[f64; 3]] = &mut self.f_pair;
-            let mut b_rest = births;
-            for (c, st) in self.pair_stats[..n_chunks].iter_mut().enumerate() {
-                let rows = c * PARTICLE_CHUNK..((c + 1) * PARTICLE_CHUNK).min(n);
-                let len = (rs[rows.end] - rs[rows.start]) as usize;
-                let (fp, f_tail) = std::mem::take(&mut f_rest).split_at_mut(len);
-                f_rest = f_tail;
-                let (b, b_tail) =
-                    std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
-                b_rest = b_tail;
-                *st = if ctx.clamped {
-                    pair_rows::<L, TRACK, true, true>(&ctx, rows, &mut self.force, fp, b)
-                } else {
-                    pair_rows::<L, TRACK, true, false>(&ctx, rows, &mut self.force, fp, b)
-                };
-            }
+            pair_blocks::<L, TRACK, false>(&ctx, parallel, 0, nb, fo, fp, births, st, h);
         }
         let mut worst = PairStats::default();
         for s in &self.pair_stats[..n_chunks] {
@@ -1449,66 +1553,78 @@ impl Simulation {
         Ok(())
     }
 
-    /// One particle pass ([`Pass`]) over all particles, in fixed chunks;
-    /// returns the first non-finite particle of a drift.
+    /// One particle pass (`PASS`) over all particles, in force blocks (the
+    /// gathering passes first subtract the block's halo entries) and chunks
+    /// of [`PARTICLE_CHUNK`]; returns the first non-finite particle of a
+    /// drift.
     fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
         let (half_dt, dt) = (0.5 * self.run.dt, self.run.dt);
         let gdot = self.domain.shear_rate();
         let half_ly = 0.5 * self.domain.length()[1];
-        let f_pair = &self.f_pair;
         let simd = simd::avx2_available();
-        let row_start = &self.nl.row_start;
-        let jinc_start = &self.nl.jinc_start;
-        let jinc = &self.nl.jinc;
-        let run = |c: usize, fr, im, v, a, x, d| {
-            particle_pass::<PASS>(
-                !parallel,
-                simd,
-                gdot,
-                half_ly,
-                half_dt,
-                dt,
-                f_pair,
-                row_start,
-                jinc_start,
-                jinc,
-                ParticleChunk {
-                    first: c * PARTICLE_CHUNK,
+        let block = self.spec.force_block_particles;
+        let nb = self.xr.len().div_ceil(block);
+        let halo = &self.halo;
+        let run_block = |c: usize,
+                         fr: &mut [[f64; 3]],
+                         im: &[f64],
+                         v: &mut [[f64; 3]],
+                         a: &mut [[f64; 3]],
+                         x: &mut [[f64; 4]],
+                         d: &mut [[f64; 3]],
+                         s: &mut [DriftStats]| {
+            let (prev, fr) = fr.split_at_mut(block);
+            if PASS != KICK_DRIFT && c > 0 {
+                merge_halo(halo, nb, c, block, prev, fr);
+            }
+            let chunks = fr
+                .chunks(PARTICLE_CHUNK)
+                .zip(im.chunks(PARTICLE_CHUNK))
+                .zip(v.chunks_mut(PARTICLE_CHUNK))
+                .zip(a.chunks_mut(PARTICLE_CHUNK))
+                .zip(x.chunks_mut(PARTICLE_CHUNK))
+                .zip(d.chunks_mut(PARTICLE_CHUNK))
+                .zip(s.iter_mut());
+            for (k, ((((((fr, im), v), a), x), d), s)) in chunks.enumerate() {
+                let c = ParticleChunk {
+                    first: c * block + k * PARTICLE_CHUNK,
                     force: fr,
                     inv_mass: im,
                     vel: v,
                     acc: a,
                     xr: x,
                     disp: d,
-                },
-            )
+                };
+                *s = particle_pass::<PASS>(simd, gdot, half_ly, half_dt, dt, c);
+            }
         };
+        let sb = block / PARTICLE_CHUNK;
         if parallel {
             self.force
-                .par_chunks(PARTICLE_CHUNK)
-                .zip(self.inv_mass.par_chunks(PARTICLE_CHUNK))
-                .zip(self.vel.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(self.acc.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(self.xr.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(self.nl.disp.par_chunks_mut(PARTICLE_CHUNK))
-                .zip(self.drift_stats.par_iter_mut())
+                .par_chunks_mut(2 * block)
+                .zip(self.inv_mass.par_chunks(block))
+                .zip(self.vel.par_chunks_mut(block))
+                .zip(self.acc.par_chunks_mut(block))
+                .zip(self.xr.par_chunks_mut(block))
+                .zip(self.nl.disp.par_chunks_mut(block))
+                .zip(self.drift_stats.par_chunks_mut(sb))
                 .enumerate()
                 .for_each(|(c, ((((((fr, im), v), a), x), d), s))| {
-                    *s = run(c, fr, im, v, a, x, d);
+                    run_block(c, fr, im, v, a, x, d, s);
                 });
         } else {
             for (c, ((((((fr, im), v), a), x), d), s)) in self
                 .force
-                .chunks(PARTICLE_CHUNK)
-                .zip(self.inv_mass.chunks(PARTICLE_CHUNK))
-                .zip(self.vel.chunks_mut(PARTICLE_CHUNK))
-                .zip(self.acc.chunks_mut(PARTICLE_CHUNK))
-                .zip(self.xr.chunks_mut(PARTICLE_CHUNK))
-                .zip(self.nl.disp.chunks_mut(PARTICLE_CHUNK))
-                .zip(self.drift_stats.iter_mut())
+                .chunks_mut(2 * block)
+                .zip(self.inv_mass.chunks(block))
+                .zip(self.vel.chunks_mut(block))
+                .zip(self.acc.chunks_mut(block))
+                .zip(self.xr.chunks_mut(block))
+                .zip(self.nl.disp.chunks_mut(block))
+                .zip(self.drift_stats.chunks_mut(sb))
                 .enumerate()
             {
-                *s = run(c, fr, im, v, a, x, d);
+                run_block(c, fr, im, v, a, x, d, s);
             }
         }
         if PASS == GATHER || PASS == GATHER_KICK {
@@ -1558,7 +1674,7 @@ impl Simulation {
             } else {
                 self.update_shifts();
             }
-            let store = parallel || self.step == end;
+            let store = self.step == end;
             if let Err(e) = self.pair_forces::<L, TRACK>(law, parallel, store) {
                 if !store {
                     // Leave consistent pair forces for `contacts()`; the same
@@ -2044,6 +2160,54 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// In blocks of 128 particles a sheared box uses both ways a force
+    /// reaches a grain of another block: the next block's part of the force
+    /// array, and halo entries for later blocks (periodic and Lees-Edwards
+    /// images); the forces then sum to zero (Newton's third law).
+    #[test]
+    fn force_blocks_use_the_next_block_part_and_halo_entries() {
+        let mut spec = SimulationSpec::paper(Law::Linear(
+            crate::contact::Linear::new(1.0e4, 0.52).unwrap(),
+        ));
+        spec.box_size = [8.0; 3];
+        spec.shear_rate = 0.1;
+        spec.force_block_particles = 128;
+        let mut sim = Simulation::new(spec).unwrap();
+        sim.step(20).unwrap();
+        let (n, block) = (sim.n_particles(), 128);
+        let nb = n.div_ceil(block);
+        assert!(nb >= 4, "{nb} blocks");
+        let halo: usize = sim.halo.iter().map(Vec::len).sum();
+        let next: usize = (0..nb - 1)
+            .map(|b| {
+                let at = block + 2 * b * block + block;
+                sim.force[at..at + block]
+                    .iter()
+                    .filter(|f| f[0] != 0.0)
+                    .count()
+            })
+            .sum();
+        println!(
+            "{nb} blocks: {next} grains with forces from the block before, {halo} halo entries"
+        );
+        assert!(halo > 0 && next > 0);
+        // After the gather each block's own part holds the complete forces
+        // on its grains: they sum to zero.
+        let mut total = [0.0f64; 3];
+        let mut scale = 0.0f64;
+        for c in 0..nb {
+            let at = block + 2 * c * block;
+            for f in &sim.force[at..at + block.min(n - c * block)] {
+                (0..3).for_each(|k| total[k] += f[k]);
+                scale += f[0].abs() + f[1].abs() + f[2].abs();
+            }
+        }
+        assert!(
+            total.iter().all(|t| t.abs() < 1e-12 * scale),
+            "{total:?} of {scale:e}"
+        );
+    }
 
     /// The skin walk: a trial ends every `SKIN_TRIAL_BUILDS` builds; the
     /// skin keeps its direction while the cost falls, turns when it rises,

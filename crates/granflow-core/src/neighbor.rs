@@ -83,8 +83,6 @@ pub struct NeighborList {
     cell_of: Vec<u32>,
     pub(crate) pair: Vec<[u32; 2]>,
     pub(crate) row_start: Vec<u32>,
-    pub(crate) jinc_start: Vec<u32>,
-    pub(crate) jinc: Vec<u32>,
     pub(crate) birth: Vec<u64>,
     /// Image code of each listed pair ([`ImageCode`]), fixed between builds.
     pub(crate) code: Vec<u8>,
@@ -146,8 +144,6 @@ impl NeighborList {
             cell_of: vec![0; n],
             pair: Vec::new(),
             row_start: vec![0; n + 1],
-            jinc_start: vec![0; n + 1],
-            jinc: Vec::new(),
             birth: Vec::new(),
             code: Vec::new(),
             build_offset: 0.0,
@@ -413,31 +409,6 @@ impl NeighborList {
         }
     }
 
-    /// The incidence of each particle as the second member of a pair
-    /// (`jinc_start`, `jinc`) from `pair`, for `n` particles.
-    fn index_incidence(&mut self, n: usize) {
-        self.jinc_start.iter_mut().for_each(|c| *c = 0);
-        for p in &self.pair {
-            self.jinc_start[p[1] as usize + 1] += 1;
-        }
-        for k in 1..self.jinc_start.len() {
-            self.jinc_start[k] += self.jinc_start[k - 1];
-        }
-        self.jinc.clear();
-        self.jinc.resize(self.pair.len(), 0);
-        {
-            let mut fill = std::mem::take(&mut self.row_buf);
-            fill.clear();
-            fill.extend_from_slice(&self.jinc_start[..n]);
-            for (k, p) in self.pair.iter().enumerate() {
-                let j = p[1] as usize;
-                self.jinc[fill[j] as usize] = k as u32;
-                fill[j] += 1;
-            }
-            self.row_buf = fill;
-        }
-    }
-
     /// Append the dynamic state (the pair list, its image codes and contact
     /// births, the build offset, the displacement tracking and the build
     /// count) to a checkpoint payload; everything else is scratch rebuilt at
@@ -507,7 +478,6 @@ impl NeighborList {
         self.max_disp = r.f64()?;
         self.steps_since = r.u64()?;
         self.rebuilds = r.u64()?;
-        self.index_incidence(n);
         Ok(())
     }
 
@@ -562,19 +532,36 @@ impl NeighborList {
         let shift =
             ((domain.offset() / self.cell_w[0]).floor() as i64).clamp(0, self.ncell[0] as i64 - 1);
         if shift != self.stencil_shift {
-            for cx in 0..self.ncell[0] {
-                for cy in 0..self.ncell[1] {
-                    for cz in 0..self.ncell[2] {
-                        let f = self.flat(cx, cy, cz);
-                        let mut st = [0u32; 36];
-                        let mut sc = [0u8; 36];
-                        let m = self.stencil([cx, cy, cz], shift, &mut st, &mut sc);
-                        self.stencil_cells[f] = st;
-                        self.stencil_codes[f] = sc;
-                        self.stencil_len[f] = m as u8;
-                    }
+            // Every cell's stencil for the new shift (in parallel with
+            // `parallel`: each cell's entry depends only on the cell).
+            let (mut cells, mut codes, mut lens) = (
+                std::mem::take(&mut self.stencil_cells),
+                std::mem::take(&mut self.stencil_codes),
+                std::mem::take(&mut self.stencil_len),
+            );
+            let [_, ny, nz] = self.ncell;
+            let fill = |f: usize, st: &mut [u32; 36], sc: &mut [u8; 36], len: &mut u8| {
+                let c = [f / (ny * nz), (f / nz) % ny, f % nz];
+                *len = self.stencil(c, shift, st, sc) as u8;
+            };
+            if parallel {
+                cells
+                    .par_iter_mut()
+                    .zip(codes.par_iter_mut())
+                    .zip(lens.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(f, ((st, sc), len))| fill(f, st, sc, len));
+            } else {
+                for (f, ((st, sc), len)) in cells
+                    .iter_mut()
+                    .zip(codes.iter_mut())
+                    .zip(lens.iter_mut())
+                    .enumerate()
+                {
+                    fill(f, st, sc, len);
                 }
             }
+            (self.stencil_cells, self.stencil_codes, self.stencil_len) = (cells, codes, lens);
             self.stencil_shift = shift;
         }
         self.build_offset = domain.offset();
@@ -626,24 +613,57 @@ impl NeighborList {
                 }
             }
         }
-        let total: usize = self.chunk_rows[..n_chunks].iter().map(|r| r.len()).sum();
-        self.pair.reserve(total);
-        self.code.reserve(total);
-        for c in 0..n_chunks {
+        // Concatenate the chunks' rows into the list (each chunk's pairs at
+        // its offset; in parallel with `parallel`).
+        let mut offset = Vec::with_capacity(n_chunks + 1);
+        offset.push(0usize);
+        for r in &self.chunk_rows[..n_chunks] {
+            offset.push(offset.last().unwrap() + r.len());
+        }
+        let total = offset[n_chunks];
+        self.pair.resize(total, [0, 0]);
+        self.code.resize(total, 0);
+        self.row_start.resize(n + 1, 0);
+        let (chunk_rows, chunk_counts) = (&self.chunk_rows, &self.chunk_counts);
+        let copy = |c: usize, pair: &mut [[u32; 2]], code: &mut [u8], starts: &mut [u32]| {
             let first = c * BUILD_CHUNK;
             let mut at = 0usize;
-            for (k, &cnt) in self.chunk_counts[c].iter().enumerate() {
+            for (k, (&cnt, start)) in chunk_counts[c].iter().zip(starts.iter_mut()).enumerate() {
                 let i = (first + k) as u32;
-                for &key in &self.chunk_rows[c][at..at + cnt as usize] {
-                    self.pair.push([i, (key >> 8) as u32]);
-                    self.code.push((key & 0xff) as u8);
+                let keys = &chunk_rows[c][at..at + cnt as usize];
+                for ((p, o), &key) in pair[at..].iter_mut().zip(&mut code[at..]).zip(keys) {
+                    *p = [i, (key >> 8) as u32];
+                    *o = (key & 0xff) as u8;
                 }
                 at += cnt as usize;
-                self.row_start.push(self.pair.len() as u32);
+                *start = (offset[c] + at) as u32;
+            }
+        };
+        // Split the list at the chunk offsets (row_start[1..] by chunk).
+        let mut parts = Vec::with_capacity(n_chunks);
+        {
+            let (mut pr, mut cr, mut sr) = (
+                &mut self.pair[..],
+                &mut self.code[..],
+                &mut self.row_start[1..],
+            );
+            for c in 0..n_chunks {
+                let len = offset[c + 1] - offset[c];
+                let rows = BUILD_CHUNK.min(n - c * BUILD_CHUNK);
+                let (p, pt) = std::mem::take(&mut pr).split_at_mut(len);
+                let (q, qt) = std::mem::take(&mut cr).split_at_mut(len);
+                let (r, rt) = std::mem::take(&mut sr).split_at_mut(rows);
+                (pr, cr, sr) = (pt, qt, rt);
+                parts.push((c, p, q, r));
             }
         }
-
-        self.index_incidence(n);
+        if parallel {
+            parts
+                .into_par_iter()
+                .for_each(|(c, p, q, r)| copy(c, p, q, r));
+        } else {
+            parts.into_iter().for_each(|(c, p, q, r)| copy(c, p, q, r));
+        }
 
         let mut ended = Ended::default();
         if self.track {
@@ -865,12 +885,6 @@ mod tests {
                     &brute(&le, &pos, &rad, 0.1)[..],
                     "{lx} {ly} {lz} t {t}"
                 );
-                // Incidence lists cover every pair once as j.
-                let mut seen = vec![0u32; nl.pair.len()];
-                for &p in &nl.jinc {
-                    seen[p as usize] += 1;
-                }
-                assert!(seen.iter().all(|&s| s == 1));
                 // The same in cell order (the engine's spatial sorting),
                 // where whole cells of lower index are skipped.
                 let xr: Vec<[f64; 4]> = pos

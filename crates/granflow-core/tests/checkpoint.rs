@@ -160,10 +160,16 @@ fn truncated_and_corrupted_checkpoints_are_errors_not_panics() {
         bad_checkpoint(Simulation::resume(scene(law), &flipped)),
         "corrupted: the checksum does not match the contents"
     );
-    // Format 1 (before the adaptive skin) is refused by name.
-    let m = bad_checkpoint(Simulation::resume(scene(law), b"GFLOWCKP\x01\0\0\0"));
-    assert!(m.starts_with("checkpoint format 1; "), "{m}");
-    assert!(m.ends_with("reads format 2"), "{m}");
+    // Formats 1 (before the adaptive skin) and 2 (before force blocks) are
+    // refused by name.
+    for (bytes, old) in [
+        (b"GFLOWCKP\x01\0\0\0", "checkpoint format 1; "),
+        (b"GFLOWCKP\x02\0\0\0", "checkpoint format 2; "),
+    ] {
+        let m = bad_checkpoint(Simulation::resume(scene(law), bytes));
+        assert!(m.starts_with(old), "{m}");
+        assert!(m.ends_with("reads format 3"), "{m}");
+    }
     let m = bad_checkpoint(Simulation::resume(scene(law), b"PK\x03\x04 a zip file"));
     assert_eq!(m, "not a granflow checkpoint (wrong magic bytes)");
 }

@@ -282,7 +282,9 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
         .collect()
 }
 
-fn run_in_pool(threads: usize) -> (Vec<u64>, Vec<u64>) {
+/// Summary and state bits of a short sheared run on `threads` threads, in
+/// force blocks of `block` particles.
+fn run_in_pool(threads: usize, block: usize) -> (Vec<u64>, Vec<u64>) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -290,6 +292,7 @@ fn run_in_pool(threads: usize) -> (Vec<u64>, Vec<u64>) {
     pool.install(|| {
         let mut spec = small(8.0, 0.55, 0.1, 0.52);
         spec.strain = 1.5;
+        spec.force_block_particles = block;
         let mut sim = Simulation::new(spec).unwrap();
         sim.run().unwrap();
         (bits(&sim.summary()), state_bits(&sim))
@@ -298,13 +301,74 @@ fn run_in_pool(threads: usize) -> (Vec<u64>, Vec<u64>) {
 
 #[test]
 fn same_bits_for_one_and_two_threads_and_repeated_runs() {
-    let (s1, x1) = run_in_pool(1);
-    let (s2, x2) = run_in_pool(2);
-    let (s3, x3) = run_in_pool(2);
-    assert_eq!(s1, s2);
-    assert_eq!(x1, x2);
-    assert_eq!(s2, s3);
-    assert_eq!(x2, x3);
+    // One force block (the whole box), then blocks of 128 particles: 5
+    // blocks, so pairs reach into the next block and, across the
+    // Lees-Edwards and periodic images, into later ones (halo entries).
+    for block in [granflow_core::engine::FORCE_BLOCK_PARTICLES, 128] {
+        let (s1, x1) = run_in_pool(1, block);
+        let (s2, x2) = run_in_pool(2, block);
+        let (s3, x3) = run_in_pool(2, block);
+        assert_eq!(s1, s2, "block {block}");
+        assert_eq!(x1, x2, "block {block}");
+        assert_eq!(s2, s3, "block {block}");
+        assert_eq!(x2, x3, "block {block}");
+    }
+}
+
+#[test]
+fn force_blocks_change_only_the_rounding() {
+    // The same sheared run in one block and in blocks of 128 particles: the
+    // forces are the same sums in another order, so the states agree to
+    // round-off over a short run (before chaos amplifies the last bits).
+    let run = |block: usize| {
+        let mut spec = small(8.0, 0.6, 0.1, 0.52);
+        spec.force_block_particles = block;
+        let mut sim = Simulation::new(spec).unwrap();
+        sim.step(50).unwrap();
+        sim
+    };
+    let (one, blocked) = (run(1 << 20), run(128));
+    assert!(
+        one.n_particles() > 4 * 128,
+        "{} particles",
+        one.n_particles()
+    );
+    let d = one.parameters().mean_diameter;
+    let worst = one
+        .positions()
+        .iter()
+        .zip(blocked.positions())
+        .flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs()))
+        .fold(0.0, f64::max)
+        / d;
+    println!("largest position difference after 50 steps: {worst:e} D");
+    assert!(worst > 0.0, "the summation order differs, so some bits do");
+    assert!(worst < 1e-10, "{worst:e} D");
+}
+
+#[test]
+fn momentum_is_conserved_to_round_off_in_force_blocks() {
+    // Every pair force reaches both grains, also through the next block's
+    // part of the force array and the halo entries.
+    let mut spec = small(9.0, 0.5, 0.0, 0.52);
+    spec.force_block_particles = 128;
+    let mut sim = Simulation::new(spec).unwrap();
+    assert!(sim.n_particles() > 4 * 128);
+    let v = thermal(&sim, 0.3, 11);
+    sim.set_velocities(&v).unwrap();
+    let p0 = sim.momentum();
+    let scale: f64 = sim
+        .velocities()
+        .iter()
+        .zip(sim.masses())
+        .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+        .sum();
+    sim.step(2000).unwrap();
+    let p1 = sim.momentum();
+    let err = (0..3).map(|k| (p1[k] - p0[k]).abs()).fold(0.0, f64::max) / scale;
+    println!("momentum: relative error {err:e} after 2000 steps in blocks of 128");
+    assert!(err < 1e-13, "momentum drift {err:e}");
+    assert!(sim.contacts().len() > 10);
 }
 
 #[test]
@@ -373,6 +437,11 @@ fn bad_spec_fields_are_named() {
     let mut s = base.clone();
     s.sample_interval = 0;
     assert_eq!(field(s.validate().unwrap_err()), "sample_interval");
+    for block in [0, 100] {
+        let mut s = base.clone();
+        s.force_block_particles = block;
+        assert_eq!(field(s.validate().unwrap_err()), "force_block_particles");
+    }
     let mut s = base.clone();
     s.diameter = granflow_core::scene::SizeDistribution::Uniform {
         min: 0.011,

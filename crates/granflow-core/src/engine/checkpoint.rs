@@ -168,6 +168,7 @@ impl Simulation {
             r_min: _,
             f_pair,
             force: _,
+            halo: _,
             shift: _,
             build_step,
             skin_tuner,
@@ -365,6 +366,7 @@ impl Simulation {
             .map(|&o| particles.inv_mass[o as usize])
             .collect();
         let chunks = n.div_ceil(PARTICLE_CHUNK);
+        let force = vec![[0.0; 3]; force_layout(n, spec.force_block_particles)];
         let mut sim = Simulation {
             spec,
             run,
@@ -379,7 +381,8 @@ impl Simulation {
             perm,
             r_min,
             f_pair,
-            force: vec![[0.0; 3]; n],
+            force,
+            halo: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step,
             skin_tuner,
