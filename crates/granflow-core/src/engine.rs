@@ -114,11 +114,10 @@ pub const PARTICLE_CHUNK: usize = 128;
 /// blocks (work for two threads in balance) of about 1.6 cell planes each
 /// (a third of the pairs cross a block boundary; docs/performance.md).
 pub const FORCE_BLOCK_PARTICLES: usize = 4096;
-/// Fewest particles for which a step uses several threads: below, the
-/// one-thread path (which scatters the pair forces instead of gathering
-/// them) is faster (measured on 2 cores: 1 thread 1.33x faster at 1,135
-/// particles and 1.03x at 1e4; 2 threads 1.06x faster at 3e4 and 1.27x at
-/// 1e5; docs/performance.md).
+/// Fewest particles for which a step uses several threads: below, a few
+/// force blocks cannot keep two threads busy and the pool's overhead
+/// dominates (measured on 2 cores: 2 threads 1.02x one thread at 1e4, three
+/// blocks; 1.46x at 3e4; 1.6-1.85x at 1e5; docs/performance.md, round 5).
 pub const PARALLEL_MIN_PARTICLES: usize = 20_000;
 /// Adaptive skin: builds per trial of one skin value.
 pub const SKIN_TRIAL_BUILDS: u64 = 4;
@@ -1423,6 +1422,7 @@ impl Simulation {
     fn sort_by_cell(&mut self, parallel: bool) {
         let order = self.nl.cell_order(&self.xr);
         if order.iter().enumerate().all(|(k, &o)| k == o as usize) {
+            self.nl.cells_follow_renumbering();
             return;
         }
         fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], parallel: bool) {
@@ -1440,6 +1440,7 @@ impl Simulation {
         gather(&mut self.mass, &order, parallel);
         gather(&mut self.inv_mass, &order, parallel);
         gather(&mut self.perm, &order, parallel);
+        self.nl.cells_follow_renumbering();
         let mut new_of_old = vec![0u32; order.len()];
         for (k, &o) in order.iter().enumerate() {
             new_of_old[o as usize] = k as u32;

@@ -81,6 +81,10 @@ pub struct NeighborList {
     cell_start: Vec<u32>,
     cell_sorted: Vec<u32>,
     cell_of: Vec<u32>,
+    /// `cell_of`, `cell_start` and `cell_sorted` describe the positions
+    /// the next build gets (set by [`cells_follow_renumbering`](Self::cells_follow_renumbering)):
+    /// the build then skips its own counting sort.
+    cells_current: bool,
     pub(crate) pair: Vec<[u32; 2]>,
     pub(crate) row_start: Vec<u32>,
     pub(crate) birth: Vec<u64>,
@@ -142,6 +146,7 @@ impl NeighborList {
             cell_start: vec![0; total + 1],
             cell_sorted: vec![0; n],
             cell_of: vec![0; n],
+            cells_current: false,
             pair: Vec::new(),
             row_start: vec![0; n + 1],
             birth: Vec::new(),
@@ -377,6 +382,20 @@ impl NeighborList {
         &self.cell_sorted
     }
 
+    /// The engine renumbered its particles in the order of the last
+    /// [`cell_order`](Self::cell_order) (spatial sorting): the cells of the
+    /// particles are known without a new sort, as `cell_of` permuted and
+    /// `cell_sorted` the identity.
+    pub(crate) fn cells_follow_renumbering(&mut self) {
+        let old = std::mem::take(&mut self.cell_of);
+        self.cell_of = self.cell_sorted.iter().map(|&o| old[o as usize]).collect();
+        self.cell_sorted
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, c)| *c = k as u32);
+        self.cells_current = true;
+    }
+
     /// Renumber the particles of the current list (`new_of_old[i]` is the new
     /// index of particle `i`) so that the next build carries the contact
     /// birth steps over to the same physical pairs. Only touching pairs are
@@ -512,8 +531,10 @@ impl NeighborList {
     ) -> Ended {
         use rayon::prelude::*;
         let n = xr.len();
-        // Linked cells by counting sort.
-        self.cell_order(xr);
+        // Linked cells by counting sort (unless known from the renumbering).
+        if !std::mem::take(&mut self.cells_current) {
+            self.cell_order(xr);
+        }
         self.sorted_xr.clear();
         self.sorted_xr
             .extend(self.cell_sorted.iter().map(|&i| xr[i as usize]));
