@@ -32,9 +32,10 @@ fn thermal(sim: &Simulation, v: f64, seed: u64) -> Vec<[f64; 3]> {
         .collect()
 }
 
-#[test]
-fn momentum_is_conserved_to_round_off_without_shear() {
-    let spec = small(6.0, 0.5, 0.0, 0.52);
+/// Thermal motion without shear in `spec` for `steps` steps: the largest
+/// change of a momentum component over the summed `m |v|`, and the contacts
+/// at the end.
+fn momentum_drift(spec: SimulationSpec, steps: u64) -> (f64, usize) {
     let mut sim = Simulation::new(spec).unwrap();
     let v = thermal(&sim, 0.3, 11);
     sim.set_velocities(&v).unwrap();
@@ -45,16 +46,23 @@ fn momentum_is_conserved_to_round_off_without_shear() {
         .zip(sim.masses())
         .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
         .sum();
-    sim.step(3000).unwrap();
+    sim.step(steps).unwrap();
     let p1 = sim.momentum();
     let err = (0..3).map(|k| (p1[k] - p0[k]).abs()).fold(0.0, f64::max) / scale;
     println!(
-        "momentum: relative error {err:e} after 3000 steps, {} contacts",
+        "momentum: relative error {err:e} after {steps} steps of {} grains, {} contacts",
+        sim.n_particles(),
         sim.contacts().len()
     );
+    (err, sim.contacts().len())
+}
+
+#[test]
+fn momentum_is_conserved_to_round_off_without_shear() {
+    let (err, contacts) = momentum_drift(small(6.0, 0.5, 0.0, 0.52), 3000);
     assert!(err < 1e-13, "momentum drift {err:e}");
     // The run did collide.
-    assert!(sim.contacts().len() > 10);
+    assert!(contacts > 10);
 }
 
 /// Max relative energy error over a run of `steps` with e = 1 and dt = t_c / `fraction`.
@@ -349,26 +357,14 @@ fn force_blocks_change_only_the_rounding() {
 #[test]
 fn momentum_is_conserved_to_round_off_in_force_blocks() {
     // Every pair force reaches both grains, also through the next block's
-    // part of the force array and the halo entries.
+    // part of the force array and the halo entries (blocks of 128: at
+    // least 5 blocks here).
     let mut spec = small(9.0, 0.5, 0.0, 0.52);
     spec.force_block_particles = 128;
-    let mut sim = Simulation::new(spec).unwrap();
-    assert!(sim.n_particles() > 4 * 128);
-    let v = thermal(&sim, 0.3, 11);
-    sim.set_velocities(&v).unwrap();
-    let p0 = sim.momentum();
-    let scale: f64 = sim
-        .velocities()
-        .iter()
-        .zip(sim.masses())
-        .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
-        .sum();
-    sim.step(2000).unwrap();
-    let p1 = sim.momentum();
-    let err = (0..3).map(|k| (p1[k] - p0[k]).abs()).fold(0.0, f64::max) / scale;
-    println!("momentum: relative error {err:e} after 2000 steps in blocks of 128");
+    assert!(spec.validate().unwrap().n_particles > 4 * 128);
+    let (err, contacts) = momentum_drift(spec, 2000);
     assert!(err < 1e-13, "momentum drift {err:e}");
-    assert!(sim.contacts().len() > 10);
+    assert!(contacts > 10);
 }
 
 #[test]
