@@ -16,23 +16,31 @@
 //! The Verlet list is a half list (`i < j`, rows sorted by j) over particles
 //! numbered in cell order. The particles are cut into force blocks of
 //! [`SimulationSpec::force_block_particles`] consecutive particles (a fixed
-//! size, never derived from the thread count). The pair loop of a block
-//! scatters each force as it goes: `+F` to i (always in the block), `-F` to
-//! j when j is in the block too, and otherwise a halo entry `(j, F)` into
-//! the bucket (this block, j's block). The gather of a block then subtracts
-//! the halo entries aimed at it, source blocks in order and pair order
-//! within each. So the force on particle k is
-//! `0 - sum_{p: k second, same block} F_p + sum_{p: k first} F_p`, both in
-//! pair order, then `- F_p` for every `p: k second, earlier block`, in pair
-//! order. Every floating-point operation happens in the same order for any
-//! number of threads: rayon only distributes whole blocks (pair forces,
-//! gather, kick and drift), and the statistics of fixed chunks of
-//! [`PARTICLE_CHUNK`] particles (virial, overlaps, counts, largest
-//! displacement) are reduced in chunk order. Each pair force is computed
-//! once (half list). With a single block (fewer particles than a block, as
-//! in the paper's scene) there are no halo entries at all. The pair forces
-//! themselves are stored only on the last evaluation of a
-//! [`Simulation::step`] call (for [`Simulation::contacts`]).
+//! size, never derived from the thread count). Each block owns a slice of
+//! the force array holding its own particles followed by the next block's
+//! (`force_layout`). The pair loop of a block scatters each force as it
+//! goes, in pair order: `+F` to i (always in the block), `-F` to j in that
+//! slice when j is in this block or the next, and otherwise a halo entry
+//! `(j, F)` into the bucket (this block, j's block). The gather of block c
+//! then adds to its own part the part block c - 1 wrote for it and
+//! subtracts the halo entries aimed at it, source blocks in order and pair
+//! order within each. So the force on particle k is, every sum in pair
+//! order,
+//! ```text
+//! (0 - sum_{p: k second, same block} F_p + sum_{p: k first} F_p)
+//!   + (0 - sum_{p: k second, block before} F_p)
+//!   - sum_{p: k second, earlier blocks} F_p
+//! ```
+//! Every floating-point operation
+//! happens in the same order for any number of threads: rayon only
+//! distributes whole blocks (pair forces, gather, kick and drift), and the
+//! statistics of fixed chunks of [`PARTICLE_CHUNK`] particles (virial,
+//! overlaps, counts, largest displacement) are reduced in chunk order. Each
+//! pair force is computed once (half list). With a single block (fewer
+//! particles than a block, as in the paper's scene) the pair loop scatters
+//! into one array and there is nothing to merge. The pair forces themselves
+//! are stored only on the last evaluation of a [`Simulation::step`] call
+//! (for [`Simulation::contacts`]).
 //!
 //! The pair loop works in blocks of `PAIR_BLOCK` pairs: a branch-free
 //! within-reach test compacts the pairs that touch (`simd.rs`: AVX2
@@ -784,9 +792,10 @@ pub(crate) const PAIR_BLOCK: usize = 256;
 /// block's particles from `base` followed by the next block's (see
 /// [`force_layout`]); a j of a later block gets the halo entry `(j, F)` in
 /// `halo[j / block]` (the buckets of this block). Without `BLOCKED` (a
-/// single block) j is always in `force`. Pairs are visited in pair order. `births` and `f_pair` are the slices of these
-/// rows' pairs; with `ctx.store` every pair force is also stored in
-/// `f_pair` (zero out of reach).
+/// single block) j is always in `force`. Pairs are visited in pair order.
+/// `births` and `f_pair` are the slices of these rows' pairs; with
+/// `ctx.store` every pair force is also stored in `f_pair` (zero out of
+/// reach).
 ///
 /// Two passes per block of [`PAIR_BLOCK`] pairs: (1) the within-reach test
 /// `|r_ij| < R_i + R_j`, compacting the indices of the pairs that pass
@@ -1086,9 +1095,8 @@ fn particle_pass<const PASS: u8>(
     st
 }
 
-/// Layout of [`Simulation`]'s force array for `n` particles in blocks of
-/// `block` (module docs, "Parallel determinism"): its length and the
-/// offset of block 0's own part. Block `b` accumulates into the
+/// Length of [`Simulation`]'s force array for `n` particles in blocks of
+/// `block` (module docs, "Parallel determinism"). Block `b` accumulates into the
 /// `2 block` entries from `block + 2 b block`: first its own particles, then
 /// the next block's (the last block has only its own part). So the pair
 /// loop of a block writes one slice, `force[block..].chunks_mut(2 block)`,
@@ -1341,8 +1349,6 @@ impl Simulation {
         self.vel.clear();
         self.vel
             .extend(self.perm.iter().map(|&o| p.velocity[o as usize]));
-        self.force
-            .resize(force_layout(n, self.spec.force_block_particles), [0.0; 3]);
         self.drift_stats
             .resize(n.div_ceil(PARTICLE_CHUNK), DriftStats::default());
         let parallel = self.parallel();
@@ -1555,7 +1561,7 @@ impl Simulation {
     }
 
     /// One particle pass (`PASS`) over all particles, in force blocks (the
-    /// gathering passes first subtract the block's halo entries) and chunks
+    /// gathering passes first complete the block's forces, [`merge_halo`]) and chunks
     /// of [`PARTICLE_CHUNK`]; returns the first non-finite particle of a
     /// drift.
     fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
@@ -2161,6 +2167,52 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The AVX2 "gather, kick, kick, drift" pass ([`simd::gather_kick_drift`])
+    /// and the scalar loop of [`particle_pass`] give the same bits.
+    #[test]
+    fn the_four_wide_particle_pass_gives_the_scalar_bits() {
+        if !simd::avx2_available() {
+            return;
+        }
+        let n = 300;
+        let mut seed = 7u64;
+        let mut u = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let force: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
+        let inv_mass: Vec<f64> = (0..n).map(|_| 1.0 + u()).collect();
+        let vel: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
+        let xr: Vec<[f64; 4]> = (0..n).map(|_| [u(), u(), u(), 0.5 + u()]).collect();
+        let disp: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
+        let run = |simd: bool| {
+            let (mut v, mut a, mut x, mut d) =
+                (vel.clone(), vec![[0.0; 3]; n], xr.clone(), disp.clone());
+            let c = ParticleChunk {
+                first: 0,
+                force: &force,
+                inv_mass: &inv_mass,
+                vel: &mut v,
+                acc: &mut a,
+                xr: &mut x,
+                disp: &mut d,
+            };
+            let st = particle_pass::<GATHER_KICK_DRIFT>(simd, 0.7, 0.3, 1e-3, 2e-3, c);
+            let bits: Vec<u64> = v
+                .iter()
+                .chain(&a)
+                .chain(&d)
+                .flatten()
+                .chain(x.iter().flatten())
+                .map(|e| e.to_bits())
+                .collect();
+            (bits, st.max_disp.to_bits(), st.bad)
+        };
+        assert_eq!(run(true), run(false));
+    }
 
     /// In blocks of 128 particles a sheared box uses both ways a force
     /// reaches a grain of another block: the next block's part of the force

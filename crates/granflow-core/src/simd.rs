@@ -287,9 +287,9 @@ pub(crate) struct KickDrift {
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
 /// largest `|D|^2` and the finiteness check sum
 /// `sum (x + y + z) + (vx + vy + vz)`, or None without AVX2 (the caller
-/// then runs its scalar loop). Checked against the scalar pass by the
-/// engine's thread tests: one thread takes this path, several threads the
-/// scalar gather, and their results are compared to the bit.
+/// then runs its scalar loop). Checked against the scalar pass to the bit
+/// by the engine's unit test
+/// `the_four_wide_particle_pass_gives_the_scalar_bits`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gather_kick_drift(
     simd: bool,
