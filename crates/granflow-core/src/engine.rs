@@ -786,6 +786,97 @@ struct Halo {
 /// the unpredictable "touching?" branch of a fused loop disappears.
 pub(crate) const PAIR_BLOCK: usize = 256;
 
+/// Pass 2 of [`pair_rows`] after the force of a pair within reach is known
+/// ([`simd::pair_forces`]): scatter it and add the pair to the chunk's
+/// statistics.
+struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> {
+    /// The pairs of the chunk (index `q`).
+    pair: &'a [[u32; 2]],
+    /// First particle of the force block; particles per force block.
+    base: usize,
+    block: usize,
+    step: u64,
+    store: bool,
+    force: &'a mut [[f64; 3]],
+    halo: &'a mut [Vec<Halo>],
+    f_pair: &'a mut [[f64; 3]],
+    births: &'a mut [u64],
+    st: PairStats,
+    /// Symmetric virial: xx, xy, xz, yy, yz, zz.
+    w: [f64; 6],
+    /// Largest overlap of any pair within reach (touching or clamped).
+    xmax: f64,
+}
+
+impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> simd::PairSink
+    for Scatter<'_, TRACK, CLAMP, BLOCKED>
+{
+    #[inline(always)]
+    fn apply(&mut self, q: usize, geo: [f64; 4], frc: [f64; 4]) {
+        let [i, j] = self.pair[q];
+        let (i, j) = (i as usize, j as usize);
+        let (d, x) = ([geo[0], geo[1], geo[2]], geo[3]);
+        let (f, raw) = ([frc[0], frc[1], frc[2]], frc[3]);
+        let touching = !CLAMP || raw > 0.0;
+        let (force, st, w) = (&mut *self.force, &mut self.st, &mut self.w);
+        if self.store {
+            self.f_pair[q] = f;
+        }
+        if BLOCKED {
+            // j > i >= base: j is in this block or the next one iff
+            // j - base < force.len().
+            if let Some(o) = force.get_mut(j - self.base) {
+                o[0] -= f[0];
+                o[1] -= f[1];
+                o[2] -= f[2];
+            } else {
+                self.halo[j / self.block].push(Halo { k: j as u32, f });
+            }
+            let o = &mut force[i - self.base];
+            o[0] += f[0];
+            o[1] += f[1];
+            o[2] += f[2];
+        } else {
+            let o = &mut force[j];
+            o[0] -= f[0];
+            o[1] -= f[1];
+            o[2] -= f[2];
+            let o = &mut force[i];
+            o[0] += f[0];
+            o[1] += f[1];
+            o[2] += f[2];
+        }
+        if CLAMP && x > self.xmax {
+            self.xmax = x;
+        }
+        if touching {
+            st.contacts += 1;
+            st.overlap_sum += x;
+            if x > st.overlap_max {
+                st.overlap_max = x;
+            }
+            w[0] += d[0] * f[0];
+            w[1] += d[0] * f[1];
+            w[2] += d[0] * f[2];
+            w[3] += d[1] * f[1];
+            w[4] += d[1] * f[2];
+            w[5] += d[2] * f[2];
+        }
+        if TRACK {
+            let b = &mut self.births[q];
+            if touching {
+                if *b == NO_CONTACT {
+                    *b = self.step;
+                }
+            } else if *b != NO_CONTACT {
+                st.ended += 1;
+                st.ended_steps += self.step - *b;
+                *b = NO_CONTACT;
+            }
+        }
+    }
+}
+
 /// Pair forces of the rows `rows` (inside force block `base / block`) of
 /// the half list, scattered as they are computed (module docs, "Parallel
 /// determinism"): `+F` to i and `-F` to j in `force`, which holds this
@@ -799,7 +890,9 @@ pub(crate) const PAIR_BLOCK: usize = 256;
 ///
 /// Two passes per block of [`PAIR_BLOCK`] pairs: (1) the within-reach test
 /// `|r_ij| < R_i + R_j`, compacting the indices of the pairs that pass
-/// (branch-free); (2) the forces of those pairs, in pair order.
+/// (branch-free, [`simd::reach_hits`]); (2) the forces of those pairs
+/// ([`simd::pair_forces`], four at a time with AVX2), scattered in pair
+/// order by [`Scatter`].
 #[allow(clippy::too_many_arguments)]
 fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool>(
     ctx: &PairCtx<'_, L>,
@@ -810,11 +903,6 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     f_pair: &mut [[f64; 3]],
     births: &mut [u64],
 ) -> PairStats {
-    let mut st = PairStats::default();
-    // Symmetric virial: xx, xy, xz, yy, yz, zz.
-    let mut w = [0.0f64; 6];
-    // Largest overlap of any pair within reach (touching or clamped).
-    let mut xmax = 0.0f64;
     let p0 = ctx.row_start[rows.start] as usize;
     let p_end = ctx.row_start[rows.end] as usize;
     if ctx.store {
@@ -822,6 +910,28 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     }
     let (pair, code) = (&ctx.pair[p0..p_end], &ctx.code[p0..p_end]);
     let code = &code[..pair.len()];
+    let mut sink = Scatter::<TRACK, CLAMP, BLOCKED> {
+        pair,
+        base,
+        block: ctx.block,
+        step: ctx.step,
+        store: ctx.store,
+        force,
+        halo,
+        f_pair,
+        births,
+        st: PairStats::default(),
+        w: [0.0; 6],
+        xmax: 0.0,
+    };
+    let input = simd::PairInput {
+        law: ctx.law,
+        xr: ctx.xr,
+        vel: ctx.vel,
+        shift: ctx.shift,
+        pair,
+        code,
+    };
     let mut hits = [0u32; PAIR_BLOCK];
     let mut start = 0;
     while start < pair.len() {
@@ -839,7 +949,8 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
         if TRACK {
             // Contacts that ended by separation (rare: predictable).
             let mut h = 0;
-            for (q, b) in births.iter_mut().enumerate().take(end).skip(start) {
+            let st = &mut sink.st;
+            for (q, b) in sink.births.iter_mut().enumerate().take(end).skip(start) {
                 let hit = h < n_hits && hits[h] as usize == q;
                 h += hit as usize;
                 if !hit && *b != NO_CONTACT {
@@ -849,94 +960,11 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
                 }
             }
         }
-        // Pass 2: the forces of the pairs within reach.
-        for &q in &hits[..n_hits] {
-            let q = q as usize;
-            let [i, j] = pair[q];
-            let (i, j) = (i as usize, j as usize);
-            let a = &ctx.xr[i];
-            let b = &ctx.xr[j];
-            let s = &ctx.shift[code[q] as usize & (IMAGE_TABLE - 1)];
-            let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let reach = a[3] + b[3];
-            let dist = r2.sqrt();
-            let x = reach - dist;
-            let inv = 1.0 / dist;
-            let vi = &ctx.vel[i];
-            let vj = &ctx.vel[j];
-            let dv = [vi[0] - vj[0] - s[3], vi[1] - vj[1], vi[2] - vj[2]];
-            let xdot = -(dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2]) * inv;
-            let raw = ctx.law.force(x, xdot);
-            // (Comparisons rather than f64::max: no NaN fix-up code;
-            // a NaN force fails the finite checks of the next drift.)
-            let fm = if CLAMP && (raw <= 0.0 || raw.is_nan()) {
-                0.0
-            } else {
-                raw
-            };
-            let touching = !CLAMP || raw > 0.0;
-            // F = (fm / |r|) r: the virial sum_c r F is then g r r.
-            let g = fm * inv;
-            let f = [g * d[0], g * d[1], g * d[2]];
-            if ctx.store {
-                f_pair[q] = f;
-            }
-            if BLOCKED {
-                // j > i >= base: j is in this block or the next one iff
-                // j - base < force.len().
-                if let Some(o) = force.get_mut(j - base) {
-                    o[0] -= f[0];
-                    o[1] -= f[1];
-                    o[2] -= f[2];
-                } else {
-                    halo[j / ctx.block].push(Halo { k: j as u32, f });
-                }
-                let o = &mut force[i - base];
-                o[0] += f[0];
-                o[1] += f[1];
-                o[2] += f[2];
-            } else {
-                let o = &mut force[j];
-                o[0] -= f[0];
-                o[1] -= f[1];
-                o[2] -= f[2];
-                let o = &mut force[i];
-                o[0] += f[0];
-                o[1] += f[1];
-                o[2] += f[2];
-            }
-            if CLAMP && x > xmax {
-                xmax = x;
-            }
-            if touching {
-                st.contacts += 1;
-                st.overlap_sum += x;
-                if x > st.overlap_max {
-                    st.overlap_max = x;
-                }
-                w[0] += d[0] * f[0];
-                w[1] += d[0] * f[1];
-                w[2] += d[0] * f[2];
-                w[3] += d[1] * f[1];
-                w[4] += d[1] * f[2];
-                w[5] += d[2] * f[2];
-            }
-            if TRACK {
-                let b = &mut births[q];
-                if touching {
-                    if *b == NO_CONTACT {
-                        *b = ctx.step;
-                    }
-                } else if *b != NO_CONTACT {
-                    st.ended += 1;
-                    st.ended_steps += ctx.step - *b;
-                    *b = NO_CONTACT;
-                }
-            }
-        }
+        // Pass 2: the forces of the pairs within reach, scattered.
+        simd::pair_forces::<L, CLAMP>(ctx.simd, &input, &hits[..n_hits], &mut sink);
         start = end;
     }
+    let (mut st, w, mut xmax) = (sink.st, sink.w, sink.xmax);
     st.virial = [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]];
     if !CLAMP {
         // Every pair within reach is touching.

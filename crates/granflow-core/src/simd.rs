@@ -3,6 +3,9 @@
 //! * [`reach_hits`], pass 1 of the pair kernel ([`crate::engine`]): which
 //!   listed pairs are within reach, `|r_ij|^2 < (R_i + R_j)^2` with
 //!   `r_ij = x_i - x_j - S(code)`;
+//! * [`pair_forces`], pass 2 of the pair kernel: the geometry, overlap
+//!   rate and law of the pairs within reach, handed pair by pair (in order)
+//!   to the engine's scatter;
 //! * [`scan_candidates`], the neighbour-list build ([`crate::neighbor`]):
 //!   which particles of a run of cells are within `R_i + R_j + skin`;
 //! * [`gather_kick_drift`], the one-thread particle pass of a step (one
@@ -18,6 +21,7 @@
 //! references.
 #![allow(unsafe_code)]
 
+use crate::contact::NormalLaw;
 use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
 
 /// The indices `q` (into `pair`) of the pairs of `range` within reach, in
@@ -166,6 +170,186 @@ unsafe fn reach_hits_avx2(
         q += 4;
     }
     reach_hits_scalar(xr, shift, pair, code, q..range.end, n_hits, hits)
+}
+
+/// What pass 2 of the pair kernel reads for a pair within reach.
+#[derive(Clone, Copy)]
+pub(crate) struct PairInput<'a, L> {
+    pub law: L,
+    /// Unwrapped `[x, y, z, R]` per particle.
+    pub xr: &'a [[f64; 4]],
+    pub vel: &'a [[f64; 3]],
+    /// `[S_x, S_y, S_z, k gdot Ly]` per image code.
+    pub shift: &'a [[f64; 4]; IMAGE_TABLE],
+    pub pair: &'a [[u32; 2]],
+    pub code: &'a [u8],
+}
+
+/// What pass 2 does with each pair's force (the engine's scatter); its
+/// `apply` must be `#[inline(always)]` so that it is compiled into the
+/// AVX2 loop.
+pub(crate) trait PairSink {
+    fn apply(&mut self, q: usize, geo: [f64; 4], frc: [f64; 4]);
+}
+
+/// Pass 2 of the pair kernel ([`crate::engine`]) for the listed pairs
+/// `hits` (indices into `pair`, within reach): calls `sink.apply(q, geo, frc)`
+/// for each, in order, with `geo = [d0, d1, d2, x]` (the separation
+/// `r_ij = x_i - x_j - S(code)` and the overlap `x = R_i + R_j - |r_ij|`)
+/// and `frc = [F0, F1, F2, raw]` (the force on i, `F = (fm / |r|) r_ij`,
+/// and the law's force `raw = F(x, xdot)`; `fm = raw`, or with `CLAMP`
+/// `raw` where positive and 0 elsewhere). `xdot = -(v_ij . r_ij) / |r_ij|`
+/// with `v_ij = v_i - v_j - (k gdot Ly, 0, 0)` (paper Eq. 1; the
+/// Lees–Edwards velocity jump in the shift row).
+///
+/// With AVX2, four pairs per instruction (same operations and order per
+/// lane, so the same bits as the scalar loop; unit test
+/// `simd_and_scalar_pair_forces_agree`).
+#[inline(always)]
+pub(crate) fn pair_forces<L: NormalLaw, const CLAMP: bool>(
+    simd: bool,
+    input: &PairInput<'_, L>,
+    hits: &[u32],
+    sink: &mut impl PairSink,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
+        unsafe { pair_forces_avx2::<L, CLAMP>(input, hits, sink) };
+        return;
+    }
+    let _ = simd;
+    for &q in hits {
+        let (geo, frc) = pair_force_scalar::<L, CLAMP>(input, q as usize);
+        sink.apply(q as usize, geo, frc);
+    }
+}
+
+/// One pair of [`pair_forces`], scalar.
+#[inline(always)]
+fn pair_force_scalar<L: NormalLaw, const CLAMP: bool>(
+    input: &PairInput<'_, L>,
+    q: usize,
+) -> ([f64; 4], [f64; 4]) {
+    let [i, j] = input.pair[q];
+    let (i, j) = (i as usize, j as usize);
+    let a = &input.xr[i];
+    let b = &input.xr[j];
+    let s = &input.shift[input.code[q] as usize & (IMAGE_TABLE - 1)];
+    let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let reach = a[3] + b[3];
+    let dist = r2.sqrt();
+    let x = reach - dist;
+    let inv = 1.0 / dist;
+    let vi = &input.vel[i];
+    let vj = &input.vel[j];
+    let dv = [vi[0] - vj[0] - s[3], vi[1] - vj[1], vi[2] - vj[2]];
+    let xdot = -(dv[0] * d[0] + dv[1] * d[1] + dv[2] * d[2]) * inv;
+    let raw = input.law.force(x, xdot);
+    // (Comparisons rather than f64::max: no NaN fix-up code; a NaN force
+    // fails the finite checks of the next drift.)
+    let fm = if CLAMP && (raw <= 0.0 || raw.is_nan()) {
+        0.0
+    } else {
+        raw
+    };
+    let g = fm * inv;
+    ([d[0], d[1], d[2], x], [g * d[0], g * d[1], g * d[2], raw])
+}
+
+/// AVX2 [`pair_forces`]: per pair 32-byte loads of `[x, y, z, R]` (i, j)
+/// and of the shift row and 24-byte loads of the velocities; four pairs
+/// transposed into component vectors, the results transposed back into
+/// rows for `apply`; the last `hits.len() % 4` pairs scalar.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pair_forces_avx2<L: NormalLaw, const CLAMP: bool>(
+    input: &PairInput<'_, L>,
+    hits: &[u32],
+    sink: &mut impl PairSink,
+) {
+    use std::arch::x86_64::*;
+    #[inline(always)]
+    fn lanes(v: __m256d) -> [f64; 4] {
+        let mut out = [0.0; 4];
+        // SAFETY: 32 bytes into a `[f64; 4]`.
+        unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
+        out
+    }
+    #[inline(always)]
+    fn vector(a: [f64; 4]) -> __m256d {
+        // SAFETY: 32 bytes from a `[f64; 4]`.
+        unsafe { _mm256_loadu_pd(a.as_ptr()) }
+    }
+    // `v_i - v_j - (k gdot Ly, 0, 0)` as `[dv0, dv1, dv2, 0]`; `x - 0 = x`
+    // exactly, so lanes 1 and 2 are the scalar `v_i - v_j`.
+    #[inline(always)]
+    fn dv_row(vel: &[[f64; 3]], [i, j]: [u32; 2], s: &[f64; 4]) -> __m256d {
+        let (vi, vj) = (&vel[i as usize], &vel[j as usize]);
+        // SAFETY: 16 bytes at v[0] and 8 at v[2], inside each array.
+        unsafe {
+            let load3 = |p: &[f64; 3]| {
+                let xy = _mm_loadu_pd(p.as_ptr());
+                let z = _mm_load_sd(p.as_ptr().add(2));
+                _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy), z)
+            };
+            _mm256_sub_pd(
+                _mm256_sub_pd(load3(vi), load3(vj)),
+                _mm256_set_pd(0.0, 0.0, 0.0, s[3]),
+            )
+        }
+    }
+    let quads = hits.chunks_exact(4);
+    let tail = quads.remainder();
+    for h4 in quads {
+        let q4 = [
+            h4[0] as usize,
+            h4[1] as usize,
+            h4[2] as usize,
+            h4[3] as usize,
+        ];
+        let p4 = q4.map(|q| input.pair[q]);
+        let s4 = q4.map(|q| &input.shift[input.code[q] as usize & (IMAGE_TABLE - 1)]);
+        let row = |k: usize| pair_row(input.xr, input.shift, p4[k], input.code[q4[k]]);
+        let [d0, d1, d2, reach] = transpose(row(0), row(1), row(2), row(3));
+        let dv = |k: usize| dv_row(input.vel, p4[k], s4[k]);
+        let [v0, v1, v2, _] = transpose(dv(0), dv(1), dv(2), dv(3));
+        let r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
+            _mm256_mul_pd(d2, d2),
+        );
+        let dist = _mm256_sqrt_pd(r2);
+        let x = _mm256_sub_pd(reach, dist);
+        let inv = _mm256_div_pd(_mm256_set1_pd(1.0), dist);
+        let dot = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(v0, d0), _mm256_mul_pd(v1, d1)),
+            _mm256_mul_pd(v2, d2),
+        );
+        // -(dot) * inv: the sign flip is exact.
+        let xdot = _mm256_mul_pd(_mm256_xor_pd(dot, _mm256_set1_pd(-0.0)), inv);
+        let raw = vector(input.law.force_lanes(lanes(x), lanes(xdot)));
+        let fm = if CLAMP {
+            _mm256_and_pd(raw, _mm256_cmp_pd::<_CMP_GT_OQ>(raw, _mm256_setzero_pd()))
+        } else {
+            raw
+        };
+        let g = _mm256_mul_pd(fm, inv);
+        let (f0, f1, f2) = (
+            _mm256_mul_pd(g, d0),
+            _mm256_mul_pd(g, d1),
+            _mm256_mul_pd(g, d2),
+        );
+        let geo = transpose(d0, d1, d2, x).map(lanes);
+        let frc = transpose(f0, f1, f2, raw).map(lanes);
+        for k in 0..4 {
+            sink.apply(q4[k], geo[k], frc[k]);
+        }
+    }
+    for &q in tail {
+        let (geo, frc) = pair_force_scalar::<L, CLAMP>(input, q as usize);
+        sink.apply(q as usize, geo, frc);
+    }
 }
 
 /// One run of candidates for [`scan_candidates`]: particles `start..end`
@@ -382,6 +566,7 @@ unsafe fn gather_kick_drift_avx2(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::contact::NormalLaw;
     use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
 
     /// Uniform numbers in [0, 1) (xorshift; deterministic).
@@ -441,6 +626,126 @@ mod tests {
             reach_hits(false, &xr, &shift, &pair, &code, 0..1, &mut h),
             0
         );
+    }
+
+    /// Records what pass 2 hands to the engine, as bits.
+    struct Record(Vec<(usize, [u64; 8])>);
+
+    impl PairSink for Record {
+        fn apply(&mut self, q: usize, geo: [f64; 4], frc: [f64; 4]) {
+            let mut bits = [0u64; 8];
+            for (b, v) in bits.iter_mut().zip(geo.iter().chain(&frc)) {
+                *b = v.to_bits();
+            }
+            self.0.push((q, bits));
+        }
+    }
+
+    fn record<L: NormalLaw, const CLAMP: bool>(
+        simd: bool,
+        input: &PairInput<'_, L>,
+        hits: &[u32],
+    ) -> Vec<(usize, [u64; 8])> {
+        let mut r = Record(Vec::new());
+        pair_forces::<L, CLAMP>(simd, input, hits, &mut r);
+        r.0
+    }
+
+    /// Pass 2 four pairs at a time gives the scalar loop's bits for every
+    /// law, with and without clamping, for hit lists of every length
+    /// modulo 4 (the tail is scalar), with receding pairs whose damped
+    /// force is attractive (clamped to zero).
+    #[test]
+    fn simd_and_scalar_pair_forces_agree() {
+        use crate::contact::{Hertz, Linear, PowerLaw};
+        let n = 300;
+        let mut rnd = uniform(0x5851_f42d_4c95_7f2d);
+        let xr = particles(&mut rnd, n, 2.0, 0.45);
+        let vel: Vec<[f64; 3]> = (0..n)
+            .map(|_| [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5].map(|v| 400.0 * v))
+            .collect();
+        let mut shift = [[0.0; 4]; IMAGE_TABLE];
+        for (c, s) in shift.iter_mut().enumerate().skip(1) {
+            *s = [
+                (c % 3) as f64 - 1.0,
+                0.0,
+                0.5 * (c % 2) as f64,
+                7.0 * (c % 4) as f64,
+            ];
+        }
+        let pair: Vec<[u32; 2]> = (0..PAIR_BLOCK as u32)
+            .map(|k| [(k * 7) % n as u32, (k * 13 + 1) % n as u32])
+            .collect();
+        let code: Vec<u8> = (0..PAIR_BLOCK).map(|k| (k % 45) as u8).collect();
+        let mut hits = [0u32; PAIR_BLOCK];
+        let nh = reach_hits(false, &xr, &shift, &pair, &code, 0..PAIR_BLOCK, &mut hits);
+        assert!(nh > 40, "{nh} pairs within reach");
+        fn check<L: NormalLaw>(
+            law: L,
+            xr: &[[f64; 4]],
+            vel: &[[f64; 3]],
+            shift: &[[f64; 4]; IMAGE_TABLE],
+            pair: &[[u32; 2]],
+            code: &[u8],
+            hits: &[u32],
+        ) -> (usize, usize) {
+            let input = PairInput {
+                law,
+                xr,
+                vel,
+                shift,
+                pair,
+                code,
+            };
+            let (mut attractive, mut repulsive) = (0, 0);
+            for len in [0, 1, 2, 3, 4, 5, 6, 7, hits.len() - 1, hits.len()] {
+                let h = &hits[..len];
+                let a = record::<L, false>(false, &input, h);
+                assert_eq!(
+                    a,
+                    record::<L, false>(avx2_available(), &input, h),
+                    "{law:?}, {len} pairs"
+                );
+                let c = record::<L, true>(false, &input, h);
+                assert_eq!(
+                    c,
+                    record::<L, true>(avx2_available(), &input, h),
+                    "{law:?}, clamped, {len} pairs"
+                );
+                assert_eq!(a.len(), len);
+                if len == hits.len() {
+                    for (q, bits) in &a {
+                        let raw = f64::from_bits(bits[7]);
+                        if raw < 0.0 {
+                            attractive += 1
+                        } else {
+                            repulsive += 1
+                        }
+                        assert!(hits.contains(&(*q as u32)));
+                    }
+                }
+            }
+            (attractive, repulsive)
+        }
+        let laws = (
+            Linear::new(100.0, 50.0).unwrap(),
+            Hertz::new(100.0, 50.0, 0.25).unwrap(),
+            Hertz::new(100.0, 50.0, 0.5).unwrap(),
+            Hertz::new(100.0, 50.0, 1.0).unwrap(),
+            PowerLaw::new(100.0, 50.0, 1.3, 0.7).unwrap(),
+        );
+        let h = &hits[..nh];
+        let counts = [
+            check(laws.0, &xr, &vel, &shift, &pair, &code, h),
+            check(laws.1, &xr, &vel, &shift, &pair, &code, h),
+            check(laws.2, &xr, &vel, &shift, &pair, &code, h),
+            check(laws.3, &xr, &vel, &shift, &pair, &code, h),
+            check(laws.4, &xr, &vel, &shift, &pair, &code, h),
+        ];
+        // Both signs of the law's force occur, so the clamp is exercised.
+        for (attractive, repulsive) in counts {
+            assert!(attractive > 5 && repulsive > 5, "{attractive} {repulsive}");
+        }
     }
 
     /// Runs of every length from 0 to 9 (and padding past the last): the

@@ -87,6 +87,15 @@ impl NormalLaw for Hertz {
         self.k * x * sx + self.c * self.damping_exponent.pow(x) * xdot
     }
     #[inline(always)]
+    fn force_lanes(&self, x: [f64; 4], xdot: [f64; 4]) -> [f64; 4] {
+        let pow: [f64; 4] = match self.damping_exponent {
+            HertzDamping::Quarter => x.map(|x| x.sqrt().sqrt()),
+            HertzDamping::Half => x.map(f64::sqrt),
+            HertzDamping::Other(b) => x.map(|x| x.powf(b)),
+        };
+        std::array::from_fn(|k| self.k * x[k] * x[k].sqrt() + self.c * pow[k] * xdot[k])
+    }
+    #[inline(always)]
     fn elastic_force(&self, x: f64) -> f64 {
         self.k * x * x.sqrt()
     }

@@ -44,6 +44,16 @@ pub trait NormalLaw: Copy + Send + Sync + std::fmt::Debug {
     /// result can be negative (force reversal) unless clamped by [`Tension`].
     fn force(&self, overlap: f64, overlap_rate: f64) -> f64;
 
+    /// [`force`](Self::force) of four contacts, lane by lane: the same
+    /// operations in the same order, so the same bits (used by the
+    /// four-wide pair kernel, [`crate::simd`]). Laws whose per-contact
+    /// code has a branch on a constant (Hertz's damping exponent) override
+    /// it to take the branch once for the four.
+    #[inline(always)]
+    fn force_lanes(&self, overlap: [f64; 4], overlap_rate: [f64; 4]) -> [f64; 4] {
+        std::array::from_fn(|k| self.force(overlap[k], overlap_rate[k]))
+    }
+
     /// Elastic part `K x^alpha` in N.
     fn elastic_force(&self, overlap: f64) -> f64;
 
