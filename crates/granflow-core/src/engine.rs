@@ -924,28 +924,13 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
         w: [0.0; 6],
         xmax: 0.0,
     };
-    let input = simd::PairInput {
-        law: ctx.law,
-        xr: ctx.xr,
-        vel: ctx.vel,
-        shift: ctx.shift,
-        pair,
-        code,
-    };
+    let input = simd::PairInput::new(ctx.law, ctx.xr, ctx.vel, ctx.shift, pair, code);
     let mut hits = [0u32; PAIR_BLOCK];
     let mut start = 0;
     while start < pair.len() {
         let end = (start + PAIR_BLOCK).min(pair.len());
         // Pass 1: which pairs are within reach.
-        let n_hits = simd::reach_hits(
-            ctx.simd,
-            ctx.xr,
-            ctx.shift,
-            pair,
-            code,
-            start..end,
-            &mut hits,
-        );
+        let n_hits = simd::reach_hits(ctx.simd, &input, start..end, &mut hits);
         if TRACK {
             // Contacts that ended by separation (rare: predictable).
             let mut h = 0;

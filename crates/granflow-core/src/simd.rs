@@ -26,24 +26,23 @@ use crate::engine::{IMAGE_TABLE, PAIR_BLOCK};
 
 /// The indices `q` (into `pair`) of the pairs of `range` within reach, in
 /// order, written to the front of `hits`; returns how many. `range` holds at
-/// most `hits.len()` pairs.
+/// most `hits.len()` pairs (checked).
 #[inline]
-pub(crate) fn reach_hits(
+pub(crate) fn reach_hits<L>(
     simd: bool,
-    xr: &[[f64; 4]],
-    shift: &[[f64; 4]; IMAGE_TABLE],
-    pair: &[[u32; 2]],
-    code: &[u8],
+    input: &PairInput<'_, L>,
     range: std::ops::Range<usize>,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
+    assert!(range.start <= range.end && range.end <= input.pair.len() && range.len() <= PAIR_BLOCK);
     #[cfg(target_arch = "x86_64")]
     if simd {
-        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
-        return unsafe { reach_hits_avx2(xr, shift, pair, code, range, hits) };
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`);
+        // the range is inside `pair` and no longer than `hits` (above).
+        return unsafe { reach_hits_avx2(input, range, hits) };
     }
     let _ = simd;
-    reach_hits_scalar(xr, shift, pair, code, range, 0, hits)
+    reach_hits_scalar(input, range, 0, hits)
 }
 
 /// Whether the AVX2 paths may be used on this CPU.
@@ -61,20 +60,18 @@ pub(crate) fn avx2_available() -> bool {
 /// Scalar pass 1 over `range`, appending to `hits` from `n_hits`
 /// (branch-free compaction); returns the new count.
 #[inline(always)]
-fn reach_hits_scalar(
-    xr: &[[f64; 4]],
-    shift: &[[f64; 4]; IMAGE_TABLE],
-    pair: &[[u32; 2]],
-    code: &[u8],
+fn reach_hits_scalar<L>(
+    input: &PairInput<'_, L>,
     range: std::ops::Range<usize>,
     mut n_hits: usize,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
+    let (xr, shift) = (input.xr, input.shift);
     for q in range {
-        let [i, j] = pair[q];
+        let [i, j] = input.pair[q];
         let a = &xr[i as usize];
         let b = &xr[j as usize];
-        let s = &shift[code[q] as usize & (IMAGE_TABLE - 1)];
+        let s = &shift[input.code[q] as usize & (IMAGE_TABLE - 1)];
         let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
         let reach = a[3] + b[3];
@@ -87,17 +84,21 @@ fn reach_hits_scalar(
 
 /// One pair's `[d0, d1, d2, reach]`: `(a - b) - s` in lanes 0–2 and
 /// `a + b` in lane 3, from 32-byte loads of `[x, y, z, R]` and the shift.
+///
+/// # Safety
+/// `i` and `j` are below `xr.len()` (an entry of a [`PairInput`]'s pairs).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-fn pair_row(
+unsafe fn pair_row(
     xr: &[[f64; 4]],
     shift: &[[f64; 4]; IMAGE_TABLE],
     [i, j]: [u32; 2],
     code: u8,
 ) -> std::arch::x86_64::__m256d {
     use std::arch::x86_64::*;
-    let (a, b) = (&xr[i as usize], &xr[j as usize]);
+    // SAFETY: i, j < xr.len() (the caller); the code is masked into the table.
+    let (a, b) = unsafe { (xr.get_unchecked(i as usize), xr.get_unchecked(j as usize)) };
     let s = &shift[code as usize & (IMAGE_TABLE - 1)];
     // SAFETY: each pointer is to a whole `[f64; 4]` (32 bytes).
     let (a, b, s) = unsafe {
@@ -136,26 +137,50 @@ fn transpose(
     ]
 }
 
+/// For each 4-bit mask of the pairs of a quad within reach, the lanes of
+/// its set bits in order (then zeros): the compaction of [`reach_hits_avx2`]
+/// is one 16-byte store of `q + COMPACT[mask]`.
+const COMPACT: [[u32; 4]; 16] = {
+    let mut t = [[0u32; 4]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut k, mut n) = (0, 0);
+        while k < 4 {
+            if m >> k & 1 == 1 {
+                t[m][n] = k as u32;
+                n += 1;
+            }
+            k += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
 /// AVX2 pass 1: per pair one 32-byte load of `[x, y, z, R]` for i and j
 /// and of the shift row; `(a - b) - s` in lanes 0–2 and `a + b` in lane 3;
-/// four pairs transposed into `d0, d1, d2, reach` vectors.
+/// four pairs transposed into `d0, d1, d2, reach` vectors; the indices of
+/// the pairs within reach stored four at a time ([`COMPACT`]).
+///
+/// # Safety
+/// AVX2; `range` is inside `input.pair` and at most `PAIR_BLOCK` long.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn reach_hits_avx2(
-    xr: &[[f64; 4]],
-    shift: &[[f64; 4]; IMAGE_TABLE],
-    pair: &[[u32; 2]],
-    code: &[u8],
+unsafe fn reach_hits_avx2<L>(
+    input: &PairInput<'_, L>,
     range: std::ops::Range<usize>,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
     use std::arch::x86_64::*;
+    let (xr, shift) = (input.xr, input.shift);
     let mut n_hits = 0usize;
-    let (pairs, codes) = (&pair[range.clone()], &code[range.clone()]);
+    let (pairs, codes) = (&input.pair[range.clone()], &input.code[range.clone()]);
     let quads = pairs.chunks_exact(4).zip(codes.chunks_exact(4));
     let mut q = range.start;
     for (p4, c4) in quads {
-        let v = |k: usize| pair_row(xr, shift, p4[k], c4[k]);
+        // SAFETY: the pairs of a `PairInput` index inside `xr` (checked by
+        // `PairInput::new`).
+        let v = |k: usize| unsafe { pair_row(xr, shift, p4[k], c4[k]) };
         let [d0, d1, d2, reach] = transpose(v(0), v(1), v(2), v(3));
         let r2 = _mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
@@ -163,26 +188,82 @@ unsafe fn reach_hits_avx2(
         );
         let within = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(reach, reach));
         let m = _mm256_movemask_pd(within) as usize;
-        for k in 0..4 {
-            hits[n_hits & (PAIR_BLOCK - 1)] = (q + k) as u32;
-            n_hits += (m >> k) & 1;
+        // SAFETY: 16 bytes from a `[u32; 4]`; n_hits is at most the number
+        // of pairs before this quad, so n_hits + 4 <= range.len() <=
+        // PAIR_BLOCK: the 16-byte store is inside `hits`.
+        unsafe {
+            let lanes = _mm_loadu_si128(COMPACT[m].as_ptr().cast());
+            let idx = _mm_add_epi32(_mm_set1_epi32(q as i32), lanes);
+            _mm_storeu_si128(hits.as_mut_ptr().add(n_hits).cast(), idx);
         }
+        n_hits += m.count_ones() as usize;
         q += 4;
     }
-    reach_hits_scalar(xr, shift, pair, code, q..range.end, n_hits, hits)
+    reach_hits_scalar(input, q..range.end, n_hits, hits)
 }
 
-/// What pass 2 of the pair kernel reads for a pair within reach.
+/// What the pair kernel reads: the law, the particles and a chunk's listed
+/// pairs, whose indices are checked once ([`PairInput::new`]) so that the
+/// AVX2 loops load the particles without a bounds check per pair.
 #[derive(Clone, Copy)]
 pub(crate) struct PairInput<'a, L> {
-    pub law: L,
+    law: L,
     /// Unwrapped `[x, y, z, R]` per particle.
-    pub xr: &'a [[f64; 4]],
-    pub vel: &'a [[f64; 3]],
+    xr: &'a [[f64; 4]],
+    vel: &'a [[f64; 3]],
     /// `[S_x, S_y, S_z, k gdot Ly]` per image code.
-    pub shift: &'a [[f64; 4]; IMAGE_TABLE],
-    pub pair: &'a [[u32; 2]],
-    pub code: &'a [u8],
+    shift: &'a [[f64; 4]; IMAGE_TABLE],
+    pair: &'a [[u32; 2]],
+    code: &'a [u8],
+}
+
+impl<'a, L> PairInput<'a, L> {
+    /// Panics unless every index of `pair` is below `xr.len()` and
+    /// `vel.len()` and `code` has one entry per pair (one vectorised pass
+    /// over the pairs; the neighbour list guarantees it).
+    pub(crate) fn new(
+        law: L,
+        xr: &'a [[f64; 4]],
+        vel: &'a [[f64; 3]],
+        shift: &'a [[f64; 4]; IMAGE_TABLE],
+        pair: &'a [[u32; 2]],
+        code: &'a [u8],
+    ) -> Self {
+        let largest = largest_index(pair.as_flattened());
+        assert!(
+            (pair.is_empty() || (largest as usize) < xr.len().min(vel.len()))
+                && code.len() == pair.len(),
+            "listed pairs outside the particles"
+        );
+        PairInput {
+            law,
+            xr,
+            vel,
+            shift,
+            pair,
+            code,
+        }
+    }
+}
+
+/// The largest of `k` (0 if empty): eight at a time with AVX2, whose
+/// unsigned maximum SSE2 lacks.
+fn largest_index(k: &[u32]) -> u32 {
+    #[inline(always)]
+    fn fold(k: &[u32]) -> u32 {
+        k.iter().fold(0u32, |m, &k| m.max(k))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn fold_avx2(k: &[u32]) -> u32 {
+        fold(k)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if avx2_available() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { fold_avx2(k) };
+    }
+    fold(k)
 }
 
 /// What pass 2 does with each pair's force (the engine's scatter); its
@@ -285,10 +366,11 @@ unsafe fn pair_forces_avx2<L: NormalLaw, const CLAMP: bool>(
     // `v_i - v_j - (k gdot Ly, 0, 0)` as `[dv0, dv1, dv2, 0]`; `x - 0 = x`
     // exactly, so lanes 1 and 2 are the scalar `v_i - v_j`.
     #[inline(always)]
-    fn dv_row(vel: &[[f64; 3]], [i, j]: [u32; 2], s: &[f64; 4]) -> __m256d {
-        let (vi, vj) = (&vel[i as usize], &vel[j as usize]);
-        // SAFETY: 16 bytes at v[0] and 8 at v[2], inside each array.
+    unsafe fn dv_row(vel: &[[f64; 3]], [i, j]: [u32; 2], s: &[f64; 4]) -> __m256d {
+        // SAFETY: i, j < vel.len() (the caller); then 16 bytes at v[0] and
+        // 8 at v[2], inside each array.
         unsafe {
+            let (vi, vj) = (vel.get_unchecked(i as usize), vel.get_unchecked(j as usize));
             let load3 = |p: &[f64; 3]| {
                 let xy = _mm_loadu_pd(p.as_ptr());
                 let z = _mm_load_sd(p.as_ptr().add(2));
@@ -311,9 +393,11 @@ unsafe fn pair_forces_avx2<L: NormalLaw, const CLAMP: bool>(
         ];
         let p4 = q4.map(|q| input.pair[q]);
         let s4 = q4.map(|q| &input.shift[input.code[q] as usize & (IMAGE_TABLE - 1)]);
-        let row = |k: usize| pair_row(input.xr, input.shift, p4[k], input.code[q4[k]]);
+        // SAFETY: the pairs of a `PairInput` index inside `xr` and `vel`
+        // (checked by `PairInput::new`).
+        let row = |k: usize| unsafe { pair_row(input.xr, input.shift, p4[k], input.code[q4[k]]) };
         let [d0, d1, d2, reach] = transpose(row(0), row(1), row(2), row(3));
-        let dv = |k: usize| dv_row(input.vel, p4[k], s4[k]);
+        let dv = |k: usize| unsafe { dv_row(input.vel, p4[k], s4[k]) };
         let [v0, v1, v2, _] = transpose(dv(0), dv(1), dv(2), dv(3));
         let r2 = _mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
@@ -610,22 +694,26 @@ mod tests {
             })
             .collect();
         let code: Vec<u8> = (0..PAIR_BLOCK).map(|k| (k % 45) as u8).collect();
+        let vel = vec![[0.0; 3]; n];
+        let input = PairInput::new((), &xr, &vel, &shift, &pair, &code);
         let mut within = 0;
         for len in [0, 1, 3, 4, 5, 17, 100, PAIR_BLOCK] {
-            let (mut a, mut b) = ([0u32; PAIR_BLOCK], [0u32; PAIR_BLOCK]);
-            let na = reach_hits(false, &xr, &shift, &pair, &code, 0..len, &mut a);
-            let nb = reach_hits(avx2_available(), &xr, &shift, &pair, &code, 0..len, &mut b);
-            assert_eq!(a[..na], b[..nb], "block of {len} pairs");
-            within = na;
+            for start in [0, 1, 3, 4] {
+                let range = start.min(len)..len;
+                let (mut a, mut b) = ([0u32; PAIR_BLOCK], [0u32; PAIR_BLOCK]);
+                let na = reach_hits(false, &input, range.clone(), &mut a);
+                let nb = reach_hits(avx2_available(), &input, range, &mut b);
+                assert_eq!(a[..na], b[..nb], "pairs {start}..{len}");
+                if start == 0 {
+                    within = na;
+                }
+            }
         }
         // The test means something: some pairs are within reach, some not,
         // and the exactly touching pair is not.
         assert!(within > 10 && within < PAIR_BLOCK - 10, "{within}");
         let mut h = [0u32; PAIR_BLOCK];
-        assert_eq!(
-            reach_hits(false, &xr, &shift, &pair, &code, 0..1, &mut h),
-            0
-        );
+        assert_eq!(reach_hits(false, &input, 0..1, &mut h), 0);
     }
 
     /// Records what pass 2 hands to the engine, as bits.
@@ -678,7 +766,8 @@ mod tests {
             .collect();
         let code: Vec<u8> = (0..PAIR_BLOCK).map(|k| (k % 45) as u8).collect();
         let mut hits = [0u32; PAIR_BLOCK];
-        let nh = reach_hits(false, &xr, &shift, &pair, &code, 0..PAIR_BLOCK, &mut hits);
+        let all = PairInput::new((), &xr, &vel, &shift, &pair, &code);
+        let nh = reach_hits(false, &all, 0..PAIR_BLOCK, &mut hits);
         assert!(nh > 40, "{nh} pairs within reach");
         fn check<L: NormalLaw>(
             law: L,
@@ -689,14 +778,7 @@ mod tests {
             code: &[u8],
             hits: &[u32],
         ) -> (usize, usize) {
-            let input = PairInput {
-                law,
-                xr,
-                vel,
-                shift,
-                pair,
-                code,
-            };
+            let input = PairInput::new(law, xr, vel, shift, pair, code);
             let (mut attractive, mut repulsive) = (0, 0);
             for len in [0, 1, 2, 3, 4, 5, 6, 7, hits.len() - 1, hits.len()] {
                 let h = &hits[..len];
@@ -746,6 +828,16 @@ mod tests {
         for (attractive, repulsive) in counts {
             assert!(attractive > 5 && repulsive > 5, "{attractive} {repulsive}");
         }
+    }
+
+    /// A pair index outside the particles is refused before any load.
+    #[test]
+    #[should_panic(expected = "listed pairs outside the particles")]
+    fn pairs_outside_the_particles_are_refused() {
+        let xr = vec![[0.0; 4]; 3];
+        let vel = vec![[0.0; 3]; 3];
+        let shift = [[0.0; 4]; IMAGE_TABLE];
+        let _ = PairInput::new((), &xr, &vel, &shift, &[[0, 1], [1, 3]], &[0, 0]);
     }
 
     /// Runs of every length from 0 to 9 (and padding past the last): the
