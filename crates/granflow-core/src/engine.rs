@@ -790,8 +790,6 @@ pub(crate) const PAIR_BLOCK: usize = 256;
 /// ([`simd::pair_forces`]): scatter it and add the pair to the chunk's
 /// statistics.
 struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> {
-    /// The pairs of the chunk (index `q`).
-    pair: &'a [[u32; 2]],
     /// First particle of the force block; particles per force block.
     base: usize,
     block: usize,
@@ -812,8 +810,7 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> simd::PairSink
     for Scatter<'_, TRACK, CLAMP, BLOCKED>
 {
     #[inline(always)]
-    fn apply(&mut self, q: usize, geo: [f64; 4], frc: [f64; 4]) {
-        let [i, j] = self.pair[q];
+    fn apply(&mut self, q: usize, [i, j]: [u32; 2], geo: [f64; 4], frc: [f64; 4]) {
         let (i, j) = (i as usize, j as usize);
         let (d, x) = ([geo[0], geo[1], geo[2]], geo[3]);
         let (f, raw) = ([frc[0], frc[1], frc[2]], frc[3]);
@@ -911,7 +908,6 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     let (pair, code) = (&ctx.pair[p0..p_end], &ctx.code[p0..p_end]);
     let code = &code[..pair.len()];
     let mut sink = Scatter::<TRACK, CLAMP, BLOCKED> {
-        pair,
         base,
         block: ctx.block,
         step: ctx.step,
@@ -946,7 +942,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
             }
         }
         // Pass 2: the forces of the pairs within reach, scattered.
-        simd::pair_forces::<L, CLAMP>(ctx.simd, &input, &hits[..n_hits], &mut sink);
+        sink = simd::pair_forces::<L, _, CLAMP>(ctx.simd, &input, &hits[..n_hits], sink);
         start = end;
     }
     let (mut st, w, mut xmax) = (sink.st, sink.w, sink.xmax);

@@ -270,11 +270,12 @@ fn largest_index(k: &[u32]) -> u32 {
 /// `apply` must be `#[inline(always)]` so that it is compiled into the
 /// AVX2 loop.
 pub(crate) trait PairSink {
-    fn apply(&mut self, q: usize, geo: [f64; 4], frc: [f64; 4]);
+    /// Pair `q` (`pair[q] = [i, j]`) with `geo` and `frc` of [`pair_forces`].
+    fn apply(&mut self, q: usize, ij: [u32; 2], geo: [f64; 4], frc: [f64; 4]);
 }
 
 /// Pass 2 of the pair kernel ([`crate::engine`]) for the listed pairs
-/// `hits` (indices into `pair`, within reach): calls `sink.apply(q, geo, frc)`
+/// `hits` (indices into `pair`, within reach): calls `sink.apply(q, pair[q], geo, frc)`
 /// for each, in order, with `geo = [d0, d1, d2, x]` (the separation
 /// `r_ij = x_i - x_j - S(code)` and the overlap `x = R_i + R_j - |r_ij|`)
 /// and `frc = [F0, F1, F2, raw]` (the force on i, `F = (fm / |r|) r_ij`,
@@ -287,23 +288,23 @@ pub(crate) trait PairSink {
 /// lane, so the same bits as the scalar loop; unit test
 /// `simd_and_scalar_pair_forces_agree`).
 #[inline(always)]
-pub(crate) fn pair_forces<L: NormalLaw, const CLAMP: bool>(
+pub(crate) fn pair_forces<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     simd: bool,
     input: &PairInput<'_, L>,
     hits: &[u32],
-    sink: &mut impl PairSink,
-) {
+    mut sink: S,
+) -> S {
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
-        unsafe { pair_forces_avx2::<L, CLAMP>(input, hits, sink) };
-        return;
+        return unsafe { pair_forces_avx2::<L, S, CLAMP>(input, hits, sink) };
     }
     let _ = simd;
     for &q in hits {
         let (geo, frc) = pair_force_scalar::<L, CLAMP>(input, q as usize);
-        sink.apply(q as usize, geo, frc);
+        sink.apply(q as usize, input.pair[q as usize], geo, frc);
     }
+    sink
 }
 
 /// One pair of [`pair_forces`], scalar.
@@ -345,11 +346,11 @@ fn pair_force_scalar<L: NormalLaw, const CLAMP: bool>(
 /// rows for `apply`; the last `hits.len() % 4` pairs scalar.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn pair_forces_avx2<L: NormalLaw, const CLAMP: bool>(
+unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     input: &PairInput<'_, L>,
     hits: &[u32],
-    sink: &mut impl PairSink,
-) {
+    mut sink: S,
+) -> S {
     use std::arch::x86_64::*;
     #[inline(always)]
     fn lanes(v: __m256d) -> [f64; 4] {
@@ -427,13 +428,14 @@ unsafe fn pair_forces_avx2<L: NormalLaw, const CLAMP: bool>(
         let geo = transpose(d0, d1, d2, x).map(lanes);
         let frc = transpose(f0, f1, f2, raw).map(lanes);
         for k in 0..4 {
-            sink.apply(q4[k], geo[k], frc[k]);
+            sink.apply(q4[k], p4[k], geo[k], frc[k]);
         }
     }
     for &q in tail {
         let (geo, frc) = pair_force_scalar::<L, CLAMP>(input, q as usize);
-        sink.apply(q as usize, geo, frc);
+        sink.apply(q as usize, input.pair[q as usize], geo, frc);
     }
+    sink
 }
 
 /// One run of candidates for [`scan_candidates`]: particles `start..end`
@@ -716,11 +718,12 @@ mod tests {
         assert_eq!(reach_hits(false, &input, 0..1, &mut h), 0);
     }
 
-    /// Records what pass 2 hands to the engine, as bits.
-    struct Record(Vec<(usize, [u64; 8])>);
+    /// Records what pass 2 hands to the engine (as bits), checking the pair.
+    struct Record<'a>(Vec<(usize, [u64; 8])>, &'a [[u32; 2]]);
 
-    impl PairSink for Record {
-        fn apply(&mut self, q: usize, geo: [f64; 4], frc: [f64; 4]) {
+    impl PairSink for Record<'_> {
+        fn apply(&mut self, q: usize, ij: [u32; 2], geo: [f64; 4], frc: [f64; 4]) {
+            assert_eq!(self.1[q], ij);
             let mut bits = [0u64; 8];
             for (b, v) in bits.iter_mut().zip(geo.iter().chain(&frc)) {
                 *b = v.to_bits();
@@ -734,9 +737,7 @@ mod tests {
         input: &PairInput<'_, L>,
         hits: &[u32],
     ) -> Vec<(usize, [u64; 8])> {
-        let mut r = Record(Vec::new());
-        pair_forces::<L, CLAMP>(simd, input, hits, &mut r);
-        r.0
+        pair_forces::<L, _, CLAMP>(simd, input, hits, Record(Vec::new(), input.pair)).0
     }
 
     /// Pass 2 four pairs at a time gives the scalar loop's bits for every
