@@ -787,8 +787,8 @@ struct Halo {
 pub(crate) const PAIR_BLOCK: usize = 256;
 
 /// Pass 2 of [`pair_rows`] after the force of a pair within reach is known
-/// ([`simd::pair_forces`]): scatter it and add the pair to the chunk's
-/// statistics.
+/// ([`simd::pair_forces`], which also sums the stress and overlaps): scatter
+/// it, store it if asked, and follow the contact's birth.
 struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> {
     /// First particle of the force block; particles per force block.
     base: usize,
@@ -799,23 +799,19 @@ struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> {
     halo: &'a mut [Vec<Halo>],
     f_pair: &'a mut [[f64; 3]],
     births: &'a mut [u64],
-    st: PairStats,
-    /// Symmetric virial: xx, xy, xz, yy, yz, zz.
-    w: [f64; 6],
-    /// Largest overlap of any pair within reach (touching or clamped).
-    xmax: f64,
+    /// Contacts ended (with `TRACK`).
+    ended: u64,
+    ended_steps: u64,
 }
 
 impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> simd::PairSink
     for Scatter<'_, TRACK, CLAMP, BLOCKED>
 {
     #[inline(always)]
-    fn apply(&mut self, q: usize, [i, j]: [u32; 2], geo: [f64; 4], frc: [f64; 4]) {
+    fn apply(&mut self, q: usize, [i, j]: [u32; 2], frc: [f64; 4]) {
         let (i, j) = (i as usize, j as usize);
-        let (d, x) = ([geo[0], geo[1], geo[2]], geo[3]);
         let (f, raw) = ([frc[0], frc[1], frc[2]], frc[3]);
-        let touching = !CLAMP || raw > 0.0;
-        let (force, st, w) = (&mut *self.force, &mut self.st, &mut self.w);
+        let force = &mut *self.force;
         if self.store {
             self.f_pair[q] = f;
         }
@@ -843,31 +839,16 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> simd::PairSink
             o[1] += f[1];
             o[2] += f[2];
         }
-        if CLAMP && x > self.xmax {
-            self.xmax = x;
-        }
-        if touching {
-            st.contacts += 1;
-            st.overlap_sum += x;
-            if x > st.overlap_max {
-                st.overlap_max = x;
-            }
-            w[0] += d[0] * f[0];
-            w[1] += d[0] * f[1];
-            w[2] += d[0] * f[2];
-            w[3] += d[1] * f[1];
-            w[4] += d[1] * f[2];
-            w[5] += d[2] * f[2];
-        }
         if TRACK {
+            let touching = !CLAMP || raw > 0.0;
             let b = &mut self.births[q];
             if touching {
                 if *b == NO_CONTACT {
                     *b = self.step;
                 }
             } else if *b != NO_CONTACT {
-                st.ended += 1;
-                st.ended_steps += self.step - *b;
+                self.ended += 1;
+                self.ended_steps += self.step - *b;
                 *b = NO_CONTACT;
             }
         }
@@ -916,10 +897,10 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
         halo,
         f_pair,
         births,
-        st: PairStats::default(),
-        w: [0.0; 6],
-        xmax: 0.0,
+        ended: 0,
+        ended_steps: 0,
     };
+    let mut sums = simd::PairSums::default();
     let input = simd::PairInput::new(ctx.law, ctx.xr, ctx.vel, ctx.shift, pair, code);
     let mut hits = [0u32; PAIR_BLOCK];
     let mut start = 0;
@@ -930,27 +911,35 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
         if TRACK {
             // Contacts that ended by separation (rare: predictable).
             let mut h = 0;
-            let st = &mut sink.st;
             for (q, b) in sink.births.iter_mut().enumerate().take(end).skip(start) {
                 let hit = h < n_hits && hits[h] as usize == q;
                 h += hit as usize;
                 if !hit && *b != NO_CONTACT {
-                    st.ended += 1;
-                    st.ended_steps += ctx.step - *b;
+                    sink.ended += 1;
+                    sink.ended_steps += ctx.step - *b;
                     *b = NO_CONTACT;
                 }
             }
         }
         // Pass 2: the forces of the pairs within reach, scattered.
-        sink = simd::pair_forces::<L, _, CLAMP>(ctx.simd, &input, &hits[..n_hits], sink);
+        sink = simd::pair_forces::<L, _, CLAMP>(ctx.simd, &input, &hits[..n_hits], &mut sums, sink);
         start = end;
     }
-    let (mut st, w, mut xmax) = (sink.st, sink.w, sink.xmax);
-    st.virial = [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]];
-    if !CLAMP {
-        // Every pair within reach is touching.
-        xmax = st.overlap_max;
-    }
+    let mut st = PairStats {
+        ended: sink.ended,
+        ended_steps: sink.ended_steps,
+        contacts: sums.contacts,
+        overlap_sum: sums.overlap_sum(),
+        overlap_max: sums.overlap_max,
+        virial: sums.virial(),
+        ..PairStats::default()
+    };
+    // Without clamping every pair within reach is touching.
+    let xmax = if CLAMP {
+        sums.reach_max
+    } else {
+        sums.overlap_max
+    };
     if xmax > ctx.max_overlap * ctx.r_min {
         (st.worst, st.worst_pair) = worst_overlap(ctx, rows);
     }

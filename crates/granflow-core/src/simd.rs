@@ -270,19 +270,80 @@ fn largest_index(k: &[u32]) -> u32 {
 /// `apply` must be `#[inline(always)]` so that it is compiled into the
 /// AVX2 loop.
 pub(crate) trait PairSink {
-    /// Pair `q` (`pair[q] = [i, j]`) with `geo` and `frc` of [`pair_forces`].
-    fn apply(&mut self, q: usize, ij: [u32; 2], geo: [f64; 4], frc: [f64; 4]);
+    /// Pair `q` (`pair[q] = [i, j]`) with `frc` of [`pair_forces`].
+    fn apply(&mut self, q: usize, ij: [u32; 2], frc: [f64; 4]);
+}
+
+/// Sums of pass 2 over the pairs within reach, kept in four lanes: the
+/// k-th pair of a call to [`pair_forces`] goes to lane `k % 4`, with and
+/// without AVX2 (so the same bits), and [`PairSums::total`] adds the lanes
+/// in a fixed order. "Touching" is every pair within reach, or with
+/// `CLAMP` those with a positive law force.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct PairSums {
+    pub contacts: u64,
+    /// Summed overlap of the touching pairs (m).
+    pub overlap: [f64; 4],
+    /// Largest overlap of a touching pair, and of any pair within reach (m).
+    pub overlap_max: f64,
+    pub reach_max: f64,
+    /// Virial `sum r_ij F_ij` of the touching pairs (N m): xx, xy, xz, yy,
+    /// yz, zz.
+    pub virial: [[f64; 4]; 6],
+}
+
+impl PairSums {
+    /// `(l0 + l1) + (l2 + l3)`.
+    fn total(l: [f64; 4]) -> f64 {
+        (l[0] + l[1]) + (l[2] + l[3])
+    }
+
+    /// The summed overlap.
+    pub fn overlap_sum(&self) -> f64 {
+        Self::total(self.overlap)
+    }
+
+    /// The symmetric virial, row-major 3x3.
+    pub fn virial(&self) -> [[f64; 3]; 3] {
+        let w = self.virial.map(Self::total);
+        [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]]
+    }
+
+    /// Add one pair to lane `lane` (scalar; the AVX2 loop does the same
+    /// per lane, with non-touching lanes adding exactly zero).
+    #[inline(always)]
+    fn add<const CLAMP: bool>(&mut self, lane: usize, geo: [f64; 4], frc: [f64; 4]) {
+        let (d, x, f) = ([geo[0], geo[1], geo[2]], geo[3], [frc[0], frc[1], frc[2]]);
+        if CLAMP && x > self.reach_max {
+            self.reach_max = x;
+        }
+        if !CLAMP || frc[3] > 0.0 {
+            self.contacts += 1;
+            self.overlap[lane] += x;
+            if x > self.overlap_max {
+                self.overlap_max = x;
+            }
+            let w = &mut self.virial;
+            w[0][lane] += d[0] * f[0];
+            w[1][lane] += d[0] * f[1];
+            w[2][lane] += d[0] * f[2];
+            w[3][lane] += d[1] * f[1];
+            w[4][lane] += d[1] * f[2];
+            w[5][lane] += d[2] * f[2];
+        }
+    }
 }
 
 /// Pass 2 of the pair kernel ([`crate::engine`]) for the listed pairs
-/// `hits` (indices into `pair`, within reach): calls `sink.apply(q, pair[q], geo, frc)`
-/// for each, in order, with `geo = [d0, d1, d2, x]` (the separation
-/// `r_ij = x_i - x_j - S(code)` and the overlap `x = R_i + R_j - |r_ij|`)
-/// and `frc = [F0, F1, F2, raw]` (the force on i, `F = (fm / |r|) r_ij`,
-/// and the law's force `raw = F(x, xdot)`; `fm = raw`, or with `CLAMP`
-/// `raw` where positive and 0 elsewhere). `xdot = -(v_ij . r_ij) / |r_ij|`
-/// with `v_ij = v_i - v_j - (k gdot Ly, 0, 0)` (paper Eq. 1; the
-/// Lees–Edwards velocity jump in the shift row).
+/// `hits` (indices into `pair`, within reach): calls
+/// `sink.apply(q, pair[q], frc)` for each, in order, with
+/// `frc = [F0, F1, F2, raw]` (the force on i, `F = (fm / |r|) r_ij`, and
+/// the law's force `raw = F(x, xdot)`; `fm = raw`, or with `CLAMP` `raw`
+/// where positive and 0 elsewhere), and adds the pairs to `sums`. Here
+/// `r_ij = x_i - x_j - S(code)`, the overlap `x = R_i + R_j - |r_ij|`, and
+/// `xdot = -(v_ij . r_ij) / |r_ij|` with
+/// `v_ij = v_i - v_j - (k gdot Ly, 0, 0)` (paper Eq. 1; the Lees–Edwards
+/// velocity jump in the shift row).
 ///
 /// With AVX2, four pairs per instruction (same operations and order per
 /// lane, so the same bits as the scalar loop; unit test
@@ -292,22 +353,24 @@ pub(crate) fn pair_forces<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     simd: bool,
     input: &PairInput<'_, L>,
     hits: &[u32],
+    sums: &mut PairSums,
     mut sink: S,
 ) -> S {
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
-        return unsafe { pair_forces_avx2::<L, S, CLAMP>(input, hits, sink) };
+        return unsafe { pair_forces_avx2::<L, S, CLAMP>(input, hits, sums, sink) };
     }
     let _ = simd;
-    for &q in hits {
+    for (h, &q) in hits.iter().enumerate() {
         let (geo, frc) = pair_force_scalar::<L, CLAMP>(input, q as usize);
-        sink.apply(q as usize, input.pair[q as usize], geo, frc);
+        sink.apply(q as usize, input.pair[q as usize], frc);
+        sums.add::<CLAMP>(h % 4, geo, frc);
     }
     sink
 }
 
-/// One pair of [`pair_forces`], scalar.
+/// One pair of [`pair_forces`], scalar: `[d0, d1, d2, x]` and `frc`.
 #[inline(always)]
 fn pair_force_scalar<L: NormalLaw, const CLAMP: bool>(
     input: &PairInput<'_, L>,
@@ -342,13 +405,15 @@ fn pair_force_scalar<L: NormalLaw, const CLAMP: bool>(
 
 /// AVX2 [`pair_forces`]: per pair 32-byte loads of `[x, y, z, R]` (i, j)
 /// and of the shift row and 24-byte loads of the velocities; four pairs
-/// transposed into component vectors, the results transposed back into
-/// rows for `apply`; the last `hits.len() % 4` pairs scalar.
+/// transposed into component vectors, the forces transposed back into rows
+/// for `apply`, the sums kept in vectors (lane k = the k-th pair of a
+/// quad, as in the scalar loop); the last `hits.len() % 4` pairs scalar.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     input: &PairInput<'_, L>,
     hits: &[u32],
+    sums: &mut PairSums,
     mut sink: S,
 ) -> S {
     use std::arch::x86_64::*;
@@ -383,6 +448,10 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
             )
         }
     }
+    let mut w = sums.virial.map(vector);
+    let mut overlap = vector(sums.overlap);
+    let (mut overlap_max, mut reach_max) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut contacts = 0u64;
     let quads = hits.chunks_exact(4);
     let tail = quads.remainder();
     for h4 in quads {
@@ -414,8 +483,9 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
         // -(dot) * inv: the sign flip is exact.
         let xdot = _mm256_mul_pd(_mm256_xor_pd(dot, _mm256_set1_pd(-0.0)), inv);
         let raw = vector(input.law.force_lanes(lanes(x), lanes(xdot)));
+        let positive = _mm256_cmp_pd::<_CMP_GT_OQ>(raw, _mm256_setzero_pd());
         let fm = if CLAMP {
-            _mm256_and_pd(raw, _mm256_cmp_pd::<_CMP_GT_OQ>(raw, _mm256_setzero_pd()))
+            _mm256_and_pd(raw, positive)
         } else {
             raw
         };
@@ -425,15 +495,52 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
             _mm256_mul_pd(g, d1),
             _mm256_mul_pd(g, d2),
         );
-        let geo = transpose(d0, d1, d2, x).map(lanes);
         let frc = transpose(f0, f1, f2, raw).map(lanes);
         for k in 0..4 {
-            sink.apply(q4[k], p4[k], geo[k], frc[k]);
+            sink.apply(q4[k], p4[k], frc[k]);
+        }
+        // The sums: non-touching lanes add +0.0 (exact: the sums are never
+        // -0.0) and take the maximum with 0; max(a, b) returns b when a is
+        // NaN, as the scalar comparison skips it.
+        let touch = |v: __m256d| if CLAMP { _mm256_and_pd(v, positive) } else { v };
+        if CLAMP {
+            reach_max = _mm256_max_pd(x, reach_max);
+            contacts += _mm256_movemask_pd(positive).count_ones() as u64;
+        } else {
+            contacts += 4;
+        }
+        let xt = touch(x);
+        overlap = _mm256_add_pd(overlap, xt);
+        overlap_max = _mm256_max_pd(xt, overlap_max);
+        let products = [
+            _mm256_mul_pd(d0, f0),
+            _mm256_mul_pd(d0, f1),
+            _mm256_mul_pd(d0, f2),
+            _mm256_mul_pd(d1, f1),
+            _mm256_mul_pd(d1, f2),
+            _mm256_mul_pd(d2, f2),
+        ];
+        for (w, p) in w.iter_mut().zip(products) {
+            *w = _mm256_add_pd(*w, touch(p));
         }
     }
-    for &q in tail {
+    sums.virial = w.map(lanes);
+    sums.overlap = lanes(overlap);
+    sums.contacts += contacts;
+    for m in lanes(overlap_max) {
+        if m > sums.overlap_max {
+            sums.overlap_max = m;
+        }
+    }
+    for m in lanes(reach_max) {
+        if m > sums.reach_max {
+            sums.reach_max = m;
+        }
+    }
+    for (h, &q) in tail.iter().enumerate() {
         let (geo, frc) = pair_force_scalar::<L, CLAMP>(input, q as usize);
-        sink.apply(q as usize, input.pair[q as usize], geo, frc);
+        sink.apply(q as usize, input.pair[q as usize], frc);
+        sums.add::<CLAMP>(h, geo, frc);
     }
     sink
 }
@@ -719,25 +826,40 @@ mod tests {
     }
 
     /// Records what pass 2 hands to the engine (as bits), checking the pair.
-    struct Record<'a>(Vec<(usize, [u64; 8])>, &'a [[u32; 2]]);
+    struct Record<'a>(Vec<(usize, [u64; 4])>, &'a [[u32; 2]]);
 
     impl PairSink for Record<'_> {
-        fn apply(&mut self, q: usize, ij: [u32; 2], geo: [f64; 4], frc: [f64; 4]) {
+        fn apply(&mut self, q: usize, ij: [u32; 2], frc: [f64; 4]) {
             assert_eq!(self.1[q], ij);
-            let mut bits = [0u64; 8];
-            for (b, v) in bits.iter_mut().zip(geo.iter().chain(&frc)) {
-                *b = v.to_bits();
-            }
-            self.0.push((q, bits));
+            self.0.push((q, frc.map(f64::to_bits)));
         }
     }
+
+    /// The pairs and sums of two calls over `hits` (the second adds to the
+    /// first's sums), as bits.
+    type Recorded = (Vec<(usize, [u64; 4])>, Vec<u64>);
 
     fn record<L: NormalLaw, const CLAMP: bool>(
         simd: bool,
         input: &PairInput<'_, L>,
         hits: &[u32],
-    ) -> Vec<(usize, [u64; 8])> {
-        pair_forces::<L, _, CLAMP>(simd, input, hits, Record(Vec::new(), input.pair)).0
+    ) -> Recorded {
+        let mut sums = PairSums::default();
+        let r = Record(Vec::new(), input.pair);
+        let r = pair_forces::<L, _, CLAMP>(simd, input, hits, &mut sums, r);
+        let r = pair_forces::<L, _, CLAMP>(simd, input, hits, &mut sums, r);
+        let mut bits = vec![
+            sums.contacts,
+            sums.overlap_max.to_bits(),
+            sums.reach_max.to_bits(),
+        ];
+        bits.extend(
+            sums.overlap
+                .iter()
+                .chain(sums.virial.as_flattened())
+                .map(|v| v.to_bits()),
+        );
+        (r.0, bits)
     }
 
     /// Pass 2 four pairs at a time gives the scalar loop's bits for every
@@ -795,10 +917,13 @@ mod tests {
                     record::<L, true>(avx2_available(), &input, h),
                     "{law:?}, clamped, {len} pairs"
                 );
-                assert_eq!(a.len(), len);
+                assert_eq!(a.0.len(), 2 * len);
                 if len == hits.len() {
-                    for (q, bits) in &a {
-                        let raw = f64::from_bits(bits[7]);
+                    // Clamping drops the attractive pairs from the sums.
+                    assert_eq!(a.1[0], 2 * len as u64);
+                    assert!(c.1[0] < a.1[0] && c.1[0] > 0);
+                    for (q, bits) in &a.0[..len] {
+                        let raw = f64::from_bits(bits[3]);
                         if raw < 0.0 {
                             attractive += 1
                         } else {
