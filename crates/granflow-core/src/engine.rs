@@ -2181,17 +2181,17 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
-        let force: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
+        let mut force: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
         let inv_mass: Vec<f64> = (0..n).map(|_| 1.0 + u()).collect();
         let vel: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
         let xr: Vec<[f64; 4]> = (0..n).map(|_| [u(), u(), u(), 0.5 + u()]).collect();
         let disp: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
-        let run = |simd: bool| {
+        let run = |simd: bool, force: &[[f64; 3]]| {
             let (mut v, mut a, mut x, mut d) =
                 (vel.clone(), vec![[0.0; 3]; n], xr.clone(), disp.clone());
             let c = ParticleChunk {
                 first: 0,
-                force: &force,
+                force,
                 inv_mass: &inv_mass,
                 vel: &mut v,
                 acc: &mut a,
@@ -2209,7 +2209,16 @@ mod tests {
                 .collect();
             (bits, st.max_disp.to_bits(), st.bad)
         };
-        assert_eq!(run(true), run(false));
+        let fine = run(true, &force);
+        assert_eq!(fine, run(false, &force));
+        assert_eq!(fine.2, None);
+        // A non-finite force makes its particle's drift non-finite: both
+        // passes report that particle.
+        force[137][1] = f64::INFINITY;
+        force[200][2] = f64::NAN;
+        let bad = run(true, &force);
+        assert_eq!(bad.2, Some(137));
+        assert_eq!(bad.2, run(false, &force).2);
     }
 
     /// In blocks of 128 particles a sheared box uses both ways a force

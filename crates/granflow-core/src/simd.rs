@@ -662,8 +662,9 @@ pub(crate) struct KickDrift {
 /// components per instruction, the scalar operations in the scalar order:
 /// the same bits): `a = F / m`, `v = (v + a dt/2) + a dt/2`,
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
-/// largest `|D|^2` and the finiteness check sum
-/// `sum (x + y + z) + (vx + vy + vz)`, or None without AVX2 (the caller
+/// largest `|D|^2` (the same bits) and a finiteness check: the sum of
+/// every drifted coordinate and velocity (and radius), in lanes, of which
+/// only the finiteness is used; or None without AVX2 (the caller
 /// then runs its scalar loop). Checked against the scalar pass to the bit
 /// by the engine's unit test
 /// `the_four_wide_particle_pass_gives_the_scalar_bits`.
@@ -728,7 +729,9 @@ unsafe fn gather_kick_drift_avx2(
     let (force, inv_mass) = (&force[..len], &inv_mass[..len]);
     let (acc, xr, disp) = (&mut acc[..len], &mut xr[..len], &mut disp[..len]);
     let (h, dt) = (_mm256_set1_pd(k.half_dt), _mm256_set1_pd(k.dt));
-    let (mut max2, mut check) = (0.0f64, 0.0f64);
+    // Largest squared displacement (lane 0); sum of every drifted
+    // coordinate and velocity, per lane (only its finiteness is used).
+    let (mut max2, mut check) = (_mm_setzero_pd(), _mm256_setzero_pd());
     for p in 0..len {
         let a = _mm256_mul_pd(load3(&force[p]), _mm256_set1_pd(inv_mass[p]));
         store3(&mut acc[p], a);
@@ -745,15 +748,17 @@ unsafe fn gather_kick_drift_avx2(
         unsafe { _mm256_storeu_pd(xr[p].as_mut_ptr(), r) };
         store3(&mut vel[p], v);
         store3(&mut disp[p], d);
-        let dd = lanes(_mm256_mul_pd(d, d));
-        let d2 = dd[0] + dd[1] + dd[2];
-        if d2 > max2 {
-            max2 = d2;
-        }
-        let (rl, vl) = (lanes(r), lanes(v));
-        check += (rl[0] + rl[1] + rl[2]) + (vl[0] + vl[1] + vl[2]);
+        // (dd0 + dd1) + dd2 in lane 0, as the scalar sum; max_sd keeps
+        // max2 when d2 is NaN, as the scalar comparison does.
+        let dd = _mm256_mul_pd(d, d);
+        let lo = _mm256_castpd256_pd128(dd);
+        let d01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
+        let d2 = _mm_add_sd(d01, _mm256_extractf128_pd::<1>(dd));
+        max2 = _mm_max_sd(d2, max2);
+        check = _mm256_add_pd(check, _mm256_add_pd(r, v));
     }
-    (max2, check)
+    let c = lanes(check);
+    (_mm_cvtsd_f64(max2), (c[0] + c[1]) + (c[2] + c[3]))
 }
 
 #[cfg(test)]
