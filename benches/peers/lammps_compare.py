@@ -9,7 +9,9 @@ For every law and every point (phi, S) of the grid it
     missing) from that data file with the same law (below), the same dt,
     shear rate and number of steps (`fix deform ... xy erate GDOT remap v`);
  3. prints the throughput (particle-steps/s, loop time only in both codes),
-    their ratio (with --repeat R: the fastest of R runs of each code), and
+    their ratio (with --repeat R: the fastest of R runs of each code; with
+    --rounds R: the codes alternated R times, granflow then LAMMPS, and the
+    median of the R per-round ratios, the median throughputs beside it), and
     the relative differences (granflow - LAMMPS) / |LAMMPS| of tau*_xy,
     tau*_yy and the coordination number averaged over the samples with
     strain > --avg-from (see "Sampling" below).
@@ -309,13 +311,22 @@ def one_point(lmp, law, phi, s, a, work):
         runs = [lammps(lmp, typed, coeffs, g, a, work, mode) for _ in range(a.repeat)]
         best[mode] = max(runs, key=lambda r: r["particle_steps_per_second"])
         best[mode]["all_particle_steps_per_second"] = [r["particle_steps_per_second"] for r in runs]
-    t2 = time.time()
     # throughput: the cheapest LAMMPS run; results: the estimator of granflow when run
     speed = best.get("snapshot", best.get("window"))
     l = best.get("window", speed)
+    # --rounds R: R - 1 more rounds of one granflow run then one LAMMPS run of the
+    # throughput sampling, alternated; the ratio is the median of the per-round ratios
+    rounds = [[g["particle_steps_per_second"], speed["particle_steps_per_second"]]]
+    for _ in range(a.rounds - 1):
+        gk = granflow(a.exe, law, phi, s, a, data)
+        lk = lammps(lmp, typed, coeffs, g, a, work, speed["sampling"])
+        rounds.append([gk["particle_steps_per_second"], lk["particle_steps_per_second"]])
+    t2 = time.time()
     return {"law": law, "phi": phi, "s": s, "granflow": g, "lammps": speed, "lammps_window": best.get("window"),
-            "mapping_error": err,
-            "ratio": g["particle_steps_per_second"] / speed["particle_steps_per_second"],
+            "mapping_error": err, "rounds": rounds,
+            "ratio": statistics.median([x / y for x, y in rounds]),
+            "granflow_median": statistics.median([x for x, _ in rounds]),
+            "lammps_median": statistics.median([y for _, y in rounds]),
             "ratio_window": (g["particle_steps_per_second"] / best["window"]["particle_steps_per_second"]
                              if "window" in best else None),
             "d_tau_xy": rel(g["tau_xy"], l["tau_xy"]), "d_tau_yy": rel(g["tau_yy"], l["tau_yy"]),
@@ -422,8 +433,10 @@ def report(files):
                 continue
             g, l = r["granflow"], r["lammps"]
             ratios.append(r["ratio"])
-            print(f"| {r['phi']:.2f} | {s} | {g['n_particles']} | {g['particle_steps_per_second'] / 1e6:.2f} | "
-                  f"{l['particle_steps_per_second'] / 1e6:.2f} | {r['ratio']:.2f} | "
+            gs = r.get("granflow_median", g["particle_steps_per_second"])
+            ls = r.get("lammps_median", l["particle_steps_per_second"])
+            print(f"| {r['phi']:.2f} | {s} | {g['n_particles']} | {gs / 1e6:.2f} | "
+                  f"{ls / 1e6:.2f} | {r['ratio']:.2f} | "
                   f"{'—' if r.get('ratio_window') is None else format(r['ratio_window'], '.2f')} | "
                   f"{100 * r['d_tau_xy']:+.2f} % | "
                   f"{100 * r['d_tau_yy']:+.2f} % | {100 * r['d_coordination']:+.2f} % |")
@@ -462,6 +475,9 @@ def main():
                     help="granflow-perf --max-overlap (fraction of the smaller radius, <= 1)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="run each code this many times per point and keep the fastest (same results)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="alternate the two codes this many times per point (granflow, LAMMPS, granflow, ...); "
+                    "the ratio is the median of the per-round ratios (robust to a noisy machine)")
     ap.add_argument("--lammps-sampling", choices=["both", "window", "snapshot"], default="both",
                     help="window: contact stress and contact count averaged over every step between samples "
                     "(granflow's estimator; LAMMPS then evaluates them every step, ~25%% slower); snapshot: "
@@ -512,8 +528,8 @@ def main():
                     results.append({"law": law, "phi": phi, "s": s, "error": str(e)})
                 else:
                     g, l, m = r["granflow"], r["lammps"], r["mapping_error"]
-                    print(f"{phi:5.2f} {s:8.2e} {g['n_particles']:5d} {g['particle_steps_per_second']:10.3e} "
-                          f"{l['particle_steps_per_second']:10.3e} {r['ratio']:6.2f} {r['ratio_window'] or math.nan:6.2f} "
+                    print(f"{phi:5.2f} {s:8.2e} {g['n_particles']:5d} {r['granflow_median']:10.3e} "
+                          f"{r['lammps_median']:10.3e} {r['ratio']:6.2f} {r['ratio_window'] or math.nan:6.2f} "
                           f"{r['d_tau_xy']:+9.3f} "
                           f"{r['d_tau_yy']:+9.3f} {r['d_coordination']:+8.3f} {m['kn']:7.1e} {m['damping']:7.1e}",
                           flush=True)

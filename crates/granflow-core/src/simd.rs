@@ -8,8 +8,8 @@
 //!   to the engine's scatter;
 //! * [`scan_candidates`], the neighbour-list build ([`crate::neighbor`]):
 //!   which particles of a run of cells are within `R_i + R_j + skin`;
-//! * [`gather_kick_drift`], the one-thread particle pass of a step (one
-//!   particle's three components per instruction).
+//! * [`gather_kick_drift`], the particle pass of a step on any number of
+//!   threads (one particle's three components per instruction).
 //!
 //! Both implementations give the same bits: each lane does the scalar
 //! operations in the scalar order (`d = (a - b) - s`,
@@ -657,7 +657,7 @@ pub(crate) struct KickDrift {
     pub dt: f64,
 }
 
-/// The engine's one-thread particle pass "gather, closing half kick,
+/// The engine's particle pass "gather, closing half kick,
 /// opening half kick, drift" over one chunk, with AVX2 (one particle's three
 /// components per instruction, the scalar operations in the scalar order:
 /// the same bits): `a = F / m`, `v = (v + a dt/2) + a dt/2`,
