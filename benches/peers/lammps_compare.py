@@ -277,6 +277,14 @@ def lammps(lmp, data, coeffs, g, a, workdir, sampling, final=None):
     }
 
 
+def median_speeds(r):
+    """Median throughput (particle-steps/s) of granflow and LAMMPS over the
+    rounds of a result (results written before --rounds: their one run)."""
+    rounds = r.get("rounds") or [[r["granflow"]["particle_steps_per_second"],
+                                  r["lammps"]["particle_steps_per_second"]]]
+    return statistics.median([x for x, _ in rounds]), statistics.median([y for _, y in rounds])
+
+
 def rel(a, b):
     return (a - b) / abs(b) if b else float("nan")
 
@@ -306,27 +314,29 @@ def one_point(lmp, law, phi, s, a, work):
     with open(coeffs, "w") as f:
         f.write("\n".join(lines) + "\n")
     t1 = time.time()
-    best = {}
-    for mode in (["snapshot", "window"] if a.lammps_sampling == "both" else [a.lammps_sampling]):
+
+    def fastest_lammps(mode):
         runs = [lammps(lmp, typed, coeffs, g, a, work, mode) for _ in range(a.repeat)]
-        best[mode] = max(runs, key=lambda r: r["particle_steps_per_second"])
-        best[mode]["all_particle_steps_per_second"] = [r["particle_steps_per_second"] for r in runs]
+        best = max(runs, key=lambda r: r["particle_steps_per_second"])
+        best["all_particle_steps_per_second"] = [r["particle_steps_per_second"] for r in runs]
+        return best
+
+    modes = ["snapshot", "window"] if a.lammps_sampling == "both" else [a.lammps_sampling]
+    best = {mode: fastest_lammps(mode) for mode in modes}
     # throughput: the cheapest LAMMPS run; results: the estimator of granflow when run
     speed = best.get("snapshot", best.get("window"))
     l = best.get("window", speed)
-    # --rounds R: R - 1 more rounds of one granflow run then one LAMMPS run of the
-    # throughput sampling, alternated; the ratio is the median of the per-round ratios
+    # --rounds R: R - 1 more rounds of granflow then LAMMPS (the throughput
+    # sampling), each as above; the ratio is the median of the per-round ratios
     rounds = [[g["particle_steps_per_second"], speed["particle_steps_per_second"]]]
     for _ in range(a.rounds - 1):
         gk = granflow(a.exe, law, phi, s, a, data)
-        lk = lammps(lmp, typed, coeffs, g, a, work, speed["sampling"])
+        lk = fastest_lammps(speed["sampling"])
         rounds.append([gk["particle_steps_per_second"], lk["particle_steps_per_second"]])
     t2 = time.time()
     return {"law": law, "phi": phi, "s": s, "granflow": g, "lammps": speed, "lammps_window": best.get("window"),
             "mapping_error": err, "rounds": rounds,
             "ratio": statistics.median([x / y for x, y in rounds]),
-            "granflow_median": statistics.median([x for x, _ in rounds]),
-            "lammps_median": statistics.median([y for _, y in rounds]),
             "ratio_window": (g["particle_steps_per_second"] / best["window"]["particle_steps_per_second"]
                              if "window" in best else None),
             "d_tau_xy": rel(g["tau_xy"], l["tau_xy"]), "d_tau_yy": rel(g["tau_yy"], l["tau_yy"]),
@@ -431,10 +441,9 @@ def report(files):
             if "error" in r:
                 print(f"| {r['phi']:.2f} | {s} | — | — | — | — | — | {r['error']} | | |")
                 continue
-            g, l = r["granflow"], r["lammps"]
+            g = r["granflow"]
             ratios.append(r["ratio"])
-            gs = r.get("granflow_median", g["particle_steps_per_second"])
-            ls = r.get("lammps_median", l["particle_steps_per_second"])
+            gs, ls = median_speeds(r)
             print(f"| {r['phi']:.2f} | {s} | {g['n_particles']} | {gs / 1e6:.2f} | "
                   f"{ls / 1e6:.2f} | {r['ratio']:.2f} | "
                   f"{'—' if r.get('ratio_window') is None else format(r['ratio_window'], '.2f')} | "
@@ -527,9 +536,10 @@ def main():
                     print(f"{phi:5.2f} {s:8.2e} failed: {e}", flush=True)
                     results.append({"law": law, "phi": phi, "s": s, "error": str(e)})
                 else:
-                    g, l, m = r["granflow"], r["lammps"], r["mapping_error"]
-                    print(f"{phi:5.2f} {s:8.2e} {g['n_particles']:5d} {r['granflow_median']:10.3e} "
-                          f"{r['lammps_median']:10.3e} {r['ratio']:6.2f} {r['ratio_window'] or math.nan:6.2f} "
+                    g, m = r["granflow"], r["mapping_error"]
+                    gs, ls = median_speeds(r)
+                    print(f"{phi:5.2f} {s:8.2e} {g['n_particles']:5d} {gs:10.3e} "
+                          f"{ls:10.3e} {r['ratio']:6.2f} {r['ratio_window'] or math.nan:6.2f} "
                           f"{r['d_tau_xy']:+9.3f} "
                           f"{r['d_tau_yy']:+9.3f} {r['d_coordination']:+8.3f} {m['kn']:7.1e} {m['damping']:7.1e}",
                           flush=True)
