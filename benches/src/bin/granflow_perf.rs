@@ -8,9 +8,27 @@
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
 //!               [--parallel-min 20000] [--force-block 4096]
+//! granflow-perf --alternate 1,2 [--ns 1e3,1e4,1e5] [--rounds 5]
+//!               [--particle-steps 5e7 | --steps N] [scene options as above]
 //! ```
+//! `--alternate T1,T2,..` builds each scene once (one packing per entry of
+//! `--ns`, or the `--n`/`--side` box), then per round runs a copy of every
+//! scene with every thread count, one after the other: the runs of a round
+//! are minutes apart at most and share no set-up, so their ratios hold on a
+//! machine whose speed drifts. Each copy advances `--steps` steps, or
+//! `ceil(P / n)` steps with `--particle-steps P` (the same work per scene).
+//! Prints one JSON object per run, then one `"summary"` object per scene
+//! and thread count: the median particle-steps/s, the median over rounds
+//! of its ratio to the first thread count (same scene) and of its cost per
+//! particle-step to the first scene's (same threads); `same_bits` says
+//! whether every thread count ended in the same state, bit for bit.
 //! `--force-block N` sets `force_block_particles` (particles per force
 //! block, a multiple of 128; engine docs, "Parallel determinism").
+//! `--state FILE` starts from the checkpoint FILE when it exists (written
+//! by an earlier run with the same scene options) and otherwise builds the
+//! scene and writes its checkpoint there first: the packing of a large box
+//! (35 s at 1e5 particles) is then paid once across a series of runs, and
+//! two builds of granflow start from the same state.
 //! `--parallel-min N` sets `parallel_min_particles` (below N particles a
 //! step runs on one thread; 0 makes `--threads 2` parallel at any size).
 //! `--skin X` fixes the Verlet skin at X D; without it (or `--skin auto`)
@@ -58,6 +76,24 @@ struct Args {
     mono: bool,
     parallel_min: Option<usize>,
     force_block: Option<usize>,
+    /// `--alternate`: thread counts to alternate (empty: the plain mode).
+    alternate: Vec<usize>,
+    /// `--ns`: particle counts of the alternated scenes.
+    ns: Vec<f64>,
+    rounds: usize,
+    particle_steps: Option<f64>,
+    state: Option<String>,
+}
+
+/// Comma-separated numbers of option `k`.
+fn list(k: &str, v: &str) -> std::result::Result<Vec<f64>, String> {
+    v.split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("{k}: {x:?}: {e}"))
+        })
+        .collect()
 }
 
 fn parse() -> std::result::Result<Args, String> {
@@ -83,6 +119,11 @@ fn parse() -> std::result::Result<Args, String> {
         mono: false,
         parallel_min: None,
         force_block: None,
+        alternate: Vec::new(),
+        ns: Vec::new(),
+        rounds: 5,
+        particle_steps: None,
+        state: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -116,11 +157,24 @@ fn parse() -> std::result::Result<Args, String> {
             "--repeat" => a.repeat = num(&v)? as usize,
             "--sample-interval" => a.sample_interval = num(&v)? as u64,
             "--max-overlap" => a.max_overlap = num(&v)?,
+            "--alternate" => {
+                a.alternate = list(&k, &v)?.into_iter().map(|t| t as usize).collect();
+                if a.alternate.contains(&0) {
+                    return Err(format!("{k}: thread counts are at least 1"));
+                }
+            }
+            "--ns" => a.ns = list(&k, &v)?,
+            "--rounds" => a.rounds = (num(&v)? as usize).max(1),
+            "--particle-steps" => a.particle_steps = Some(num(&v)?),
+            "--state" => a.state = Some(v),
             _ => return Err(format!("unknown option {k}")),
         }
     }
     if let Some(n) = a.n {
         a.side = granflow_benches::side_for(n, a.phi);
+    }
+    if a.state.is_some() && a.ns.len() > 1 {
+        return Err("--state holds one scene: not with a list of --ns".into());
     }
     Ok(a)
 }
@@ -182,13 +236,19 @@ fn export_final(sim: &Simulation, path: &str) -> std::io::Result<()> {
     Ok(())
 }
 
-fn one(a: &Args, first: bool) -> Result<String> {
-    let law = granflow_benches::law(&a.law).ok_or(granflow_core::Error::InvalidParameter {
+/// The law of `--law`.
+fn law_of(a: &Args) -> Result<granflow_core::contact::Law> {
+    granflow_benches::law(&a.law).ok_or(granflow_core::Error::InvalidParameter {
         name: "law",
         value: a.law.clone(),
         allowed: "linear, hertz-quarter or hertz-half",
-    })?;
-    let mut spec = granflow_benches::scene(law, a.phi, a.s, a.side);
+    })
+}
+
+/// The scene of the options in a cubic box of `side` mean diameters.
+fn spec_of(a: &Args, side: f64) -> Result<granflow_core::engine::SimulationSpec> {
+    let law = law_of(a)?;
+    let mut spec = granflow_benches::scene(law, a.phi, a.s, side);
     spec.dt = TimeStep::LinearContactFraction {
         fraction: a.fraction,
         restitution: None,
@@ -212,7 +272,35 @@ fn one(a: &Args, first: bool) -> Result<String> {
             diameter: spec.diameter.mean(),
         };
     }
-    let mut sim = Simulation::new(spec)?;
+    Ok(spec)
+}
+
+/// The scene of the options, from the checkpoint `state` when it exists
+/// (else built, and written there).
+fn build(a: &Args, side: f64, state: Option<&str>) -> Result<Simulation> {
+    let spec = spec_of(a, side)?;
+    let io = |p: &str, e: std::io::Error| granflow_core::Error::InvalidParameter {
+        name: "state",
+        value: format!("{p}: {e}"),
+        allowed: "a readable checkpoint or a writable path",
+    };
+    match state {
+        Some(p) if std::path::Path::new(p).exists() => {
+            let bytes = std::fs::read(p).map_err(|e| io(p, e))?;
+            Simulation::resume(spec, &bytes)
+        }
+        Some(p) => {
+            let sim = Simulation::new(spec)?;
+            std::fs::write(p, sim.checkpoint()).map_err(|e| io(p, e))?;
+            Ok(sim)
+        }
+        None => Simulation::new(spec),
+    }
+}
+
+fn one(a: &Args, first: bool) -> Result<String> {
+    let law = law_of(a)?;
+    let mut sim = build(a, a.side, a.state.as_deref())?;
     if let Some(p) = &a.export {
         export_lammps(&sim, p).map_err(|e| granflow_core::Error::InvalidParameter {
             name: "export-lammps",
@@ -269,6 +357,95 @@ fn one(a: &Args, first: bool) -> Result<String> {
     Ok(out.to_string())
 }
 
+/// Median of `v` (not empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+/// `--alternate`: every scene with every thread count, round after round,
+/// each run on a copy of the scene as built (see the module docs).
+fn alternate(a: &Args) -> Result<()> {
+    let sides: Vec<f64> = if a.ns.is_empty() {
+        vec![a.side]
+    } else {
+        a.ns.iter()
+            .map(|&n| granflow_benches::side_for(n, a.phi))
+            .collect()
+    };
+    let pools: Vec<rayon::ThreadPool> = (a.alternate.iter())
+        .map(|&t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .expect("thread pool")
+        })
+        .collect();
+    let scenes = (sides.iter())
+        .map(|&side| build(a, side, a.state.as_deref()))
+        .collect::<Result<Vec<_>>>()?;
+    let steps: Vec<u64> = (scenes.iter())
+        .map(|s| match (a.particle_steps, a.steps) {
+            (Some(p), _) => (p / s.n_particles() as f64).ceil().max(1.0) as u64,
+            (None, Some(n)) => n,
+            (None, None) => 20_000,
+        })
+        .collect();
+    let (nt, ns) = (a.alternate.len(), scenes.len());
+    // speed[round][scene][thread]
+    let mut speed = vec![vec![vec![0.0f64; nt]; ns]; a.rounds];
+    let mut same_bits = vec![true; ns];
+    for (round, speed) in speed.iter_mut().enumerate() {
+        for (k, scene) in scenes.iter().enumerate() {
+            let mut first: Option<Vec<u64>> = None;
+            for (t, pool) in pools.iter().enumerate() {
+                let mut sim = scene.clone();
+                let t0 = std::time::Instant::now();
+                pool.install(|| sim.step(steps[k]))?;
+                let wall = t0.elapsed().as_secs_f64();
+                let v = steps[k] as f64 * sim.n_particles() as f64 / wall;
+                speed[k][t] = v;
+                let bits: Vec<u64> = (sim.positions().iter().chain(sim.velocities()))
+                    .flatten()
+                    .map(|x| x.to_bits())
+                    .collect();
+                match &first {
+                    None => first = Some(bits),
+                    Some(b) => same_bits[k] &= *b == bits,
+                }
+                let out = serde_json::json!({
+                    "round": round, "n_particles": sim.n_particles(),
+                    "threads": a.alternate[t], "steps": steps[k],
+                    "wall_seconds": wall, "particle_steps_per_second": v,
+                });
+                println!("{out}");
+            }
+        }
+    }
+    for k in 0..ns {
+        for t in 0..nt {
+            let of = |f: &dyn Fn(&Vec<Vec<f64>>) -> f64| median(speed.iter().map(f).collect());
+            let out = serde_json::json!({
+                "summary": true,
+                "n_particles": scenes[k].n_particles(),
+                "threads": a.alternate[t],
+                "rounds": a.rounds,
+                "median_particle_steps_per_second": of(&|r| r[k][t]),
+                "median_speedup_over_first_threads": of(&|r| r[k][t] / r[k][0]),
+                "median_cost_over_first_scene": of(&|r| r[0][t] / r[k][t]),
+                "same_bits": same_bits[k],
+            });
+            println!("{out}");
+        }
+    }
+    Ok(())
+}
+
 fn main() {
     let a = match parse() {
         Ok(a) => a,
@@ -277,6 +454,13 @@ fn main() {
             std::process::exit(2);
         }
     };
+    if !a.alternate.is_empty() {
+        if let Err(e) = alternate(&a) {
+            eprintln!("granflow-perf: {e}");
+            std::process::exit(1);
+        }
+        return;
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads)
         .build()
