@@ -22,8 +22,10 @@ CASES = [
     ("dilute", 0.4, 0.01, 30.0),
     ("dense", 0.62, 0.01, 15.0),
     # At S = 0.1 a unit of strain takes 10 times fewer steps: long enough
-    # runs to resolve changes of 1 % (standard errors ~0.3 %).
-    ("dilute, fast", 0.4, 0.1, 200.0),
+    # runs to resolve changes of 1 % (standard errors ~0.3 %; the dilute
+    # case ~0.2 % at strain 500, whose 2-sigma band of the differences at
+    # strain 200, ~1 %, left every dt undecided).
+    ("dilute, fast", 0.4, 0.1, 500.0),
     ("dense, fast", 0.62, 0.1, 200.0),
 ]
 # Largest change against the finest dt that a recommended dt may cause.
@@ -116,6 +118,31 @@ def verdicts(data: dict) -> dict:
     return out
 
 
+def shown_within(v: dict) -> str:
+    """Per case, the N shown "within" (every one named: a coarser N can be
+    shown within where a finer one is undecided)."""
+    parts = []
+    for label, *_ in CASES:
+        ns = [n for n in FRACTIONS[:-1] if v.get((label, n)) == "within"]
+        parts.append(f"{label}: N = " + ", ".join(map(str, ns)) if ns else f"{label}: none")
+    return "; ".join(parts)
+
+
+def chance_note(data: dict) -> str:
+    """How many of the comparisons a 2-sigma band leaves outside by chance."""
+    m = sum(
+        1
+        for label, *_ in CASES
+        for n in FRACTIONS[:-1]
+        if "error" not in data[(label, n)] and "error" not in data[(label, FRACTIONS[-1])]
+    ) * len(KEYS)
+    return (
+        f"Of {m} comparisons, about {0.05 * m:.0f} cross a 2-sigma band by chance alone "
+        "(5 % each), so a single resolved change at one N and none at the coarser ones is "
+        "weak evidence."
+    )
+
+
 def recommendation(data: dict) -> Optional[int]:
     """The cheapest N shown "within" in every case, or None."""
     v = verdicts(data)
@@ -173,7 +200,8 @@ def write_all(out: str) -> None:
         f"The statistical resolution of these runs is about {band:.1%} (median 2-sigma band of "
         "the differences). Changes resolved beyond it: "
         + ("; ".join(resolved) if resolved else "none")
-        + ".",
+        + ". "
+        + chance_note(data),
         "",
     ]
     v = verdicts(data)
@@ -201,7 +229,6 @@ def write_all(out: str) -> None:
         ]
     else:
         outside = sorted({n for (label, n), x in v.items() if x == "outside"})
-        within = {label: [n for n in FRACTIONS[:-1] if v[(label, n)] == "within"] for label, *_ in CASES}
         L += [
             f"**No dt cheaper than the finest is shown within {TOLERANCE:.0%} in every case, so "
             "no cheaper dt is recommended in general and the paper's t_c/50 stays the default.** "
@@ -211,10 +238,7 @@ def write_all(out: str) -> None:
                 else ""
             )
             + "Shown within 1 %: "
-            + "; ".join(
-                f"{label}: N >= {min(ns)}" if ns else f"{label}: none"
-                for label, ns in within.items()
-            )
+            + shown_within(v)
             + ". A case-specific dt can be chosen with `run.dt = { contact_time_fraction = N }`.",
             "",
         ]
