@@ -14,8 +14,8 @@
 //! `--alternate T1,T2,..` builds each scene once (one packing per entry of
 //! `--ns`, or the `--n`/`--side` box), then per round runs a copy of every
 //! scene with every thread count, one after the other: the runs of a round
-//! are minutes apart at most and share no set-up, so their ratios hold on a
-//! machine whose speed drifts. Each copy advances `--steps` steps, or
+//! follow each other directly and share no set-up, so their ratios hold on
+//! a machine whose speed drifts. Each copy advances `--steps` steps, or
 //! `ceil(P / n)` steps with `--particle-steps P` (the same work per scene).
 //! Prints one JSON object per run, then one `"summary"` object per scene
 //! and thread count: the median particle-steps/s, the median over rounds
@@ -275,16 +275,16 @@ fn spec_of(a: &Args, side: f64) -> Result<granflow_core::engine::SimulationSpec>
     Ok(spec)
 }
 
-/// The scene of the options, from the checkpoint `state` when it exists
-/// (else built, and written there).
-fn build(a: &Args, side: f64, state: Option<&str>) -> Result<Simulation> {
+/// The scene of the options in a box of `side`, from the checkpoint of
+/// `--state` when it exists (else built, and written there).
+fn build(a: &Args, side: f64) -> Result<Simulation> {
     let spec = spec_of(a, side)?;
     let io = |p: &str, e: std::io::Error| granflow_core::Error::InvalidParameter {
         name: "state",
         value: format!("{p}: {e}"),
         allowed: "a readable checkpoint or a writable path",
     };
-    match state {
+    match a.state.as_deref() {
         Some(p) if std::path::Path::new(p).exists() => {
             let bytes = std::fs::read(p).map_err(|e| io(p, e))?;
             Simulation::resume(spec, &bytes)
@@ -299,8 +299,8 @@ fn build(a: &Args, side: f64, state: Option<&str>) -> Result<Simulation> {
 }
 
 fn one(a: &Args, first: bool) -> Result<String> {
-    let law = law_of(a)?;
-    let mut sim = build(a, a.side, a.state.as_deref())?;
+    let mut sim = build(a, a.side)?;
+    let law = sim.spec().law;
     if let Some(p) = &a.export {
         export_lammps(&sim, p).map_err(|e| granflow_core::Error::InvalidParameter {
             name: "export-lammps",
@@ -387,7 +387,7 @@ fn alternate(a: &Args) -> Result<()> {
         })
         .collect();
     let scenes = (sides.iter())
-        .map(|&side| build(a, side, a.state.as_deref()))
+        .map(|&side| build(a, side))
         .collect::<Result<Vec<_>>>()?;
     let steps: Vec<u64> = (scenes.iter())
         .map(|s| match (a.particle_steps, a.steps) {
@@ -400,7 +400,7 @@ fn alternate(a: &Args) -> Result<()> {
     // speed[round][scene][thread]
     let mut speed = vec![vec![vec![0.0f64; nt]; ns]; a.rounds];
     let mut same_bits = vec![true; ns];
-    for (round, speed) in speed.iter_mut().enumerate() {
+    for (round, row) in speed.iter_mut().enumerate() {
         for (k, scene) in scenes.iter().enumerate() {
             let mut first: Option<Vec<u64>> = None;
             for (t, pool) in pools.iter().enumerate() {
@@ -409,7 +409,7 @@ fn alternate(a: &Args) -> Result<()> {
                 pool.install(|| sim.step(steps[k]))?;
                 let wall = t0.elapsed().as_secs_f64();
                 let v = steps[k] as f64 * sim.n_particles() as f64 / wall;
-                speed[k][t] = v;
+                row[k][t] = v;
                 let bits: Vec<u64> = (sim.positions().iter().chain(sim.velocities()))
                     .flatten()
                     .map(|x| x.to_bits())
