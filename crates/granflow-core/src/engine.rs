@@ -750,15 +750,16 @@ impl SkinTuner {
 
 /// Everything the pair kernel reads (module docs, "One step").
 struct PairCtx<'a, L> {
-    law: L,
     clamped: bool,
     /// Image shift table `[S_x, S_y, S_z, k gdot Ly]` per image code.
     shift: &'a [[f64; 4]; IMAGE_TABLE],
     /// Unwrapped positions and radius packed per particle (one 32-byte load).
     xr: &'a [[f64; 4]],
-    vel: &'a [[f64; 3]],
     pair: &'a [[u32; 2]],
     code: &'a [u8],
+    /// The whole list for the kernels, its indices checked against the
+    /// particles (`simd::PairList::input`).
+    input: simd::PairInput<'a, L>,
     row_start: &'a [u32],
     step: u64,
     /// Smallest radius (m): a chunk whose largest overlap stays below
@@ -891,8 +892,8 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     if ctx.store {
         f_pair[..p_end - p0].fill([0.0; 3]);
     }
-    let (pair, code) = (&ctx.pair[p0..p_end], &ctx.code[p0..p_end]);
-    let code = &code[..pair.len()];
+    let input = ctx.input.part(p0..p_end);
+    let n_pairs = p_end - p0;
     let mut sink = Scatter::<TRACK, CLAMP, BLOCKED> {
         base,
         block: ctx.block,
@@ -906,11 +907,10 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
         ended_steps: 0,
     };
     let mut sums = simd::PairSums::default();
-    let input = simd::PairInput::new(ctx.law, ctx.xr, ctx.vel, ctx.shift, pair, code);
     let mut hits = [0u32; PAIR_BLOCK];
     let mut start = 0;
-    while start < pair.len() {
-        let end = (start + PAIR_BLOCK).min(pair.len());
+    while start < n_pairs {
+        let end = (start + PAIR_BLOCK).min(n_pairs);
         // Pass 1: which pairs are within reach.
         let n_hits = simd::reach_hits(ctx.simd, &input, start..end, &mut hits);
         if TRACK {
@@ -1413,7 +1413,7 @@ impl Simulation {
         let steps = self.nl.steps_since_rebuild();
         if let Some(new) =
             self.skin_tuner
-                .next_skin(steps, self.nl.pair.len(), self.xr.len(), skin, lo, hi)
+                .next_skin(steps, self.nl.pairs().len(), self.xr.len(), skin, lo, hi)
         {
             if new != skin {
                 // Within max_skin: cannot fail.
@@ -1492,20 +1492,19 @@ impl Simulation {
         parallel: bool,
         store: bool,
     ) -> Result<()> {
-        let np = self.nl.pair.len();
+        let np = self.nl.pairs().len();
         let n = self.xr.len();
         let n_chunks = n.div_ceil(PARTICLE_CHUNK);
         self.f_pair.resize(np, [0.0; 3]);
         self.pair_stats
             .resize(n_chunks.max(1), PairStats::default());
         let ctx = PairCtx {
-            law,
             clamped: self.spec.tension == Tension::Clamped,
             shift: &self.shift,
             xr: &self.xr,
-            vel: &self.vel,
-            pair: &self.nl.pair,
-            code: &self.nl.code,
+            pair: self.nl.list.pairs(),
+            code: self.nl.list.codes(),
+            input: self.nl.list.input(law, &self.xr, &self.vel, &self.shift),
             row_start: &self.nl.row_start,
             step: self.step,
             r_min: self.r_min,
@@ -1541,7 +1540,7 @@ impl Simulation {
         let limit = self.spec.max_overlap_over_radius;
         if worst.worst > limit {
             self.publish();
-            let [i, j] = self.nl.pair[worst.worst_pair];
+            let [i, j] = self.nl.pairs()[worst.worst_pair];
             let (i, j) = (
                 self.perm[i as usize] as usize,
                 self.perm[j as usize] as usize,
@@ -2066,7 +2065,7 @@ impl Simulation {
 
     /// Listed pairs of the Verlet list.
     pub fn neighbor_pairs(&self) -> usize {
-        self.nl.pair.len()
+        self.nl.pairs().len()
     }
 
     /// The touching pairs with their overlaps, branch vectors and forces
@@ -2075,7 +2074,7 @@ impl Simulation {
         let p = &self.particles;
         let clamped = self.spec.tension == Tension::Clamped;
         let mut out = Vec::new();
-        for (pair, f) in self.nl.pair.iter().zip(&self.f_pair) {
+        for (pair, f) in self.nl.pairs().iter().zip(&self.f_pair) {
             let (i, j) = (
                 self.perm[pair[0] as usize] as usize,
                 self.perm[pair[1] as usize] as usize,

@@ -57,6 +57,7 @@
 
 use crate::domain::LeesEdwards;
 use crate::error::{Error, Result};
+use crate::simd::PairList;
 
 /// Birth step of a pair that is not in contact.
 pub const NO_CONTACT: u64 = u64::MAX;
@@ -85,11 +86,12 @@ pub struct NeighborList {
     /// the next build gets (set by [`cells_follow_renumbering`](Self::cells_follow_renumbering)):
     /// the build then skips its own counting sort.
     cells_current: bool,
-    pub(crate) pair: Vec<[u32; 2]>,
+    /// The listed pairs and the image code of each ([`ImageCode`]), fixed
+    /// between builds, with a bound on their indices (checked once per
+    /// change, not per step).
+    pub(crate) list: PairList,
     pub(crate) row_start: Vec<u32>,
     pub(crate) birth: Vec<u64>,
-    /// Image code of each listed pair ([`ImageCode`]), fixed between builds.
-    pub(crate) code: Vec<u8>,
     /// Offset `delta` (m) of the domain at the last build.
     pub(crate) build_offset: f64,
     track: bool,
@@ -147,10 +149,9 @@ impl NeighborList {
             cell_sorted: vec![0; n],
             cell_of: vec![0; n],
             cells_current: false,
-            pair: Vec::new(),
+            list: PairList::default(),
             row_start: vec![0; n + 1],
             birth: Vec::new(),
-            code: Vec::new(),
             build_offset: 0.0,
             track: track_contacts,
             old_pair: Vec::new(),
@@ -239,7 +240,7 @@ impl NeighborList {
 
     /// The listed pairs `[i, j]`, `i < j`, grouped by `i`, each row sorted by `j`.
     pub fn pairs(&self) -> &[[u32; 2]] {
-        &self.pair
+        self.list.pairs()
     }
 
     /// Birth step of each listed pair's current contact ([`NO_CONTACT`] if
@@ -405,7 +406,8 @@ impl NeighborList {
             return;
         }
         let mut kept: Vec<([u32; 2], u64)> = self
-            .pair
+            .list
+            .pairs()
             .iter()
             .zip(&self.birth)
             .filter(|(_, &b)| b != NO_CONTACT)
@@ -415,11 +417,15 @@ impl NeighborList {
             })
             .collect();
         kept.sort_unstable_by_key(|e| e.0);
-        self.pair.clear();
+        let list = self.list.edit();
+        list.pair.clear();
+        // Codes are not kept (the list is rebuilt before the next use).
+        list.code.clear();
+        list.code.resize(kept.len(), 0);
         self.birth.clear();
         self.row_start.iter_mut().for_each(|r| *r = 0);
         for (p, b) in &kept {
-            self.pair.push(*p);
+            list.pair.push(*p);
             self.birth.push(*b);
             self.row_start[p[0] as usize + 1] += 1;
         }
@@ -433,9 +439,9 @@ impl NeighborList {
     /// count) to a checkpoint payload; everything else is scratch rebuilt at
     /// the next build or geometry fixed by [`new`](Self::new).
     pub(crate) fn save_state(&self, w: &mut crate::checkpoint::Writer) {
-        w.u32s(&self.pair);
+        w.u32s(self.list.pairs());
         w.u32_vec(&self.row_start);
-        w.bytes(&self.code);
+        w.bytes(self.list.codes());
         w.u64_vec(&self.birth);
         w.f64(self.build_offset);
         w.f64s(&self.disp);
@@ -483,9 +489,10 @@ impl NeighborList {
             birth.len() == if self.track { np } else { 0 },
             "the contact births do not match the pairs",
         )?;
-        self.pair = pair;
+        let list = self.list.edit();
+        (*list.pair, *list.code) = (pair, code);
+        drop(list);
         self.row_start = row_start;
-        self.code = code;
         self.birth = birth;
         self.build_offset = r.f64()?;
         let disp = r.f64s::<3>()?;
@@ -542,11 +549,13 @@ impl NeighborList {
         self.sorted_xr.extend([[f64::NAN; 4]; 3]);
 
         // Keep the old list for the birth carry-over.
-        std::mem::swap(&mut self.pair, &mut self.old_pair);
+        let list = self.list.edit();
+        std::mem::swap(list.pair, &mut self.old_pair);
         std::mem::swap(&mut self.birth, &mut self.old_birth);
         std::mem::swap(&mut self.row_start, &mut self.old_row_start);
-        self.pair.clear();
-        self.code.clear();
+        list.pair.clear();
+        list.code.clear();
+        drop(list);
         self.row_start.clear();
         self.row_start.push(0);
 
@@ -642,8 +651,9 @@ impl NeighborList {
             offset.push(offset.last().unwrap() + r.len());
         }
         let total = offset[n_chunks];
-        self.pair.resize(total, [0, 0]);
-        self.code.resize(total, 0);
+        let list = self.list.edit();
+        list.pair.resize(total, [0, 0]);
+        list.code.resize(total, 0);
         self.row_start.resize(n + 1, 0);
         let (chunk_rows, chunk_counts) = (&self.chunk_rows, &self.chunk_counts);
         let copy = |c: usize, pair: &mut [[u32; 2]], code: &mut [u8], starts: &mut [u32]| {
@@ -664,8 +674,8 @@ impl NeighborList {
         let mut parts = Vec::with_capacity(n_chunks);
         {
             let (mut pr, mut cr, mut sr) = (
-                &mut self.pair[..],
-                &mut self.code[..],
+                &mut list.pair[..],
+                &mut list.code[..],
                 &mut self.row_start[1..],
             );
             for c in 0..n_chunks {
@@ -686,10 +696,12 @@ impl NeighborList {
             parts.into_iter().for_each(|(c, p, q, r)| copy(c, p, q, r));
         }
 
+        drop(list);
+        let pairs = self.list.pairs();
         let mut ended = Ended::default();
         if self.track {
             self.birth.clear();
-            self.birth.resize(self.pair.len(), NO_CONTACT);
+            self.birth.resize(pairs.len(), NO_CONTACT);
             let first_build = self.old_row_start.len() != n + 1;
             if !first_build {
                 for i in 0..n {
@@ -705,10 +717,10 @@ impl NeighborList {
                             continue;
                         }
                         let j = self.old_pair[o][1];
-                        while p < b && self.pair[p][1] < j {
+                        while p < b && pairs[p][1] < j {
                             p += 1;
                         }
-                        if p < b && self.pair[p][1] == j {
+                        if p < b && pairs[p][1] == j {
                             self.birth[p] = born;
                         } else {
                             ended.count += 1;

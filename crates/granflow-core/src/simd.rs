@@ -45,11 +45,12 @@ pub(crate) fn reach_hits<L>(
     reach_hits_scalar(input, range, 0, hits)
 }
 
-/// Whether the AVX2 paths may be used on this CPU.
+/// Whether the AVX2 paths may be used on this CPU (AVX2 and POPCNT, which
+/// the pair kernel's compaction counts with; every AVX2 CPU has it).
 pub(crate) fn avx2_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("popcnt")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -163,9 +164,9 @@ const COMPACT: [[u32; 4]; 16] = {
 /// the pairs within reach stored four at a time ([`COMPACT`]).
 ///
 /// # Safety
-/// AVX2; `range` is inside `input.pair` and at most `PAIR_BLOCK` long.
+/// AVX2 and POPCNT; `range` is inside `input.pair` and at most `PAIR_BLOCK` long.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,popcnt")]
 unsafe fn reach_hits_avx2<L>(
     input: &PairInput<'_, L>,
     range: std::ops::Range<usize>,
@@ -220,7 +221,8 @@ pub(crate) struct PairInput<'a, L> {
 impl<'a, L> PairInput<'a, L> {
     /// Panics unless every index of `pair` is below `xr.len()` and
     /// `vel.len()` and `code` has one entry per pair (one vectorised pass
-    /// over the pairs; the neighbour list guarantees it).
+    /// over the pairs; the engine uses [`PairList::input`] instead).
+    #[cfg(test)]
     pub(crate) fn new(
         law: L,
         xr: &'a [[f64; 4]],
@@ -242,6 +244,100 @@ impl<'a, L> PairInput<'a, L> {
             shift,
             pair,
             code,
+        }
+    }
+
+    /// The pairs `range` (indices into the result count from
+    /// `range.start`); a part of checked pairs is checked.
+    pub(crate) fn part(&self, range: std::ops::Range<usize>) -> Self
+    where
+        L: Copy,
+    {
+        PairInput {
+            pair: &self.pair[range.clone()],
+            code: &self.code[range],
+            ..*self
+        }
+    }
+}
+
+/// The listed pairs `[i, j]` of a neighbour list and their image codes,
+/// with `bound`, one more than the largest particle index of any pair (0
+/// when empty), kept true by construction: the vectors change only through
+/// [`PairList::edit`], whose guard recomputes `bound` when it drops. So
+/// [`PairList::input`] checks the pairs against the particles in O(1) per
+/// step instead of one pass over the list ([`PairInput::new`]), which at
+/// 1e5 grains read the whole list (3.8 MB) once more every step.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct PairList {
+    pair: Vec<[u32; 2]>,
+    code: Vec<u8>,
+    bound: u32,
+}
+
+/// Mutable access to a [`PairList`]'s vectors; recomputes the index bound
+/// on drop.
+pub(crate) struct PairListEdit<'a> {
+    pub(crate) pair: &'a mut Vec<[u32; 2]>,
+    pub(crate) code: &'a mut Vec<u8>,
+    bound: &'a mut u32,
+}
+
+impl Drop for PairListEdit<'_> {
+    fn drop(&mut self) {
+        *self.bound = if self.pair.is_empty() {
+            0
+        } else {
+            // An index of u32::MAX makes the bound wrap to 0 with pairs
+            // present: refused by `input` as outside the particles.
+            largest_index(self.pair.as_flattened()).wrapping_add(1)
+        };
+    }
+}
+
+impl PairList {
+    /// The pairs `[i, j]`.
+    pub(crate) fn pairs(&self) -> &[[u32; 2]] {
+        &self.pair
+    }
+
+    /// The image code of each pair.
+    pub(crate) fn codes(&self) -> &[u8] {
+        &self.code
+    }
+
+    /// Change the pairs and codes; the bound follows when the guard drops.
+    pub(crate) fn edit(&mut self) -> PairListEdit<'_> {
+        PairListEdit {
+            pair: &mut self.pair,
+            code: &mut self.code,
+            bound: &mut self.bound,
+        }
+    }
+
+    /// What the pair kernel reads for the whole list. Panics unless every
+    /// index is below `xr.len()` and `vel.len()` and every pair has a code
+    /// (O(1): the bound is known).
+    pub(crate) fn input<'a, L>(
+        &'a self,
+        law: L,
+        xr: &'a [[f64; 4]],
+        vel: &'a [[f64; 3]],
+        shift: &'a [[f64; 4]; IMAGE_TABLE],
+    ) -> PairInput<'a, L> {
+        let fits = self.pair.is_empty()
+            || (self.bound != 0 && self.bound as usize <= xr.len().min(vel.len()));
+        assert!(
+            fits && self.code.len() == self.pair.len(),
+            "listed pairs outside the particles"
+        );
+        PairInput {
+            law,
+            xr,
+            vel,
+            shift,
+            pair: &self.pair,
+            code: &self.code,
         }
     }
 }
@@ -409,7 +505,7 @@ fn pair_force_scalar<L: NormalLaw, const CLAMP: bool>(
 /// for `apply`, the sums kept in vectors (lane k = the k-th pair of a
 /// quad, as in the scalar loop); the last `hits.len() % 4` pairs scalar.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,popcnt")]
 unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     input: &PairInput<'_, L>,
     hits: &[u32],
@@ -969,6 +1065,43 @@ mod tests {
         let vel = vec![[0.0; 3]; 3];
         let shift = [[0.0; 4]; IMAGE_TABLE];
         let _ = PairInput::new((), &xr, &vel, &shift, &[[0, 1], [1, 3]], &[0, 0]);
+    }
+
+    /// The bound of a pair list follows every edit: a list is accepted for
+    /// exactly the particle counts above its largest index, and an edit
+    /// that moves an index outside is refused at the next `input`.
+    #[test]
+    fn a_pair_list_checks_its_bound_after_every_edit() {
+        let shift = [[0.0; 4]; IMAGE_TABLE];
+        let parts = |n: usize| (vec![[0.0; 4]; n], vec![[0.0; 3]; n]);
+        let accepts = |list: &PairList, n: usize| {
+            let (xr, vel) = parts(n);
+            std::panic::catch_unwind(|| {
+                let _ = list.input((), &xr, &vel, &shift);
+            })
+            .is_ok()
+        };
+        let mut list = PairList::default();
+        assert!(accepts(&list, 0), "an empty list fits no particles");
+        {
+            let e = list.edit();
+            e.pair.extend([[0, 4], [1, 2]]);
+            e.code.extend([0, 0]);
+        }
+        assert_eq!(list.pairs(), &[[0, 4], [1, 2]]);
+        assert!(accepts(&list, 5) && accepts(&list, 9));
+        assert!(!accepts(&list, 4), "index 4 with 4 particles");
+        list.edit().pair[1] = [1, 7];
+        assert!(!accepts(&list, 5) && accepts(&list, 8));
+        list.edit().pair[1] = [1, u32::MAX];
+        assert!(!accepts(&list, 9));
+        list.edit().pair.truncate(1);
+        assert!(!accepts(&list, 5), "one pair, two codes");
+        list.edit().code.truncate(1);
+        assert!(accepts(&list, 5));
+        let (xr, vel) = parts(5);
+        let input = list.input((), &xr, &vel, &shift);
+        assert_eq!(input.part(0..1).pair, &[[0, 4]]);
     }
 
     /// Runs of every length from 0 to 9 (and padding past the last): the

@@ -332,7 +332,7 @@ impl Simulation {
         nl.load_state(&mut r)?;
         let f_pair = r.f64s::<3>()?;
         ensure(
-            f_pair.len() == nl.pair.len(),
+            f_pair.len() == nl.pairs().len(),
             "the pair forces do not match the pairs",
         )?;
         let contact_sums = ContactAccumulator {
