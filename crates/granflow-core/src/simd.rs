@@ -544,7 +544,18 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
             )
         }
     }
-    let mut w = sums.virial.map(vector);
+    // Written out, not `array::map`: a generic function compiled without
+    // AVX2, which took the vectors through memory and called the store
+    // intrinsic out of line (2.8 % of the paper scene's step in round 8).
+    let v = &sums.virial;
+    let mut w = [
+        vector(v[0]),
+        vector(v[1]),
+        vector(v[2]),
+        vector(v[3]),
+        vector(v[4]),
+        vector(v[5]),
+    ];
     let mut overlap = vector(sums.overlap);
     let (mut overlap_max, mut reach_max) = (_mm256_setzero_pd(), _mm256_setzero_pd());
     let mut contacts = 0u64;
@@ -591,7 +602,8 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
             _mm256_mul_pd(g, d1),
             _mm256_mul_pd(g, d2),
         );
-        let frc = transpose(f0, f1, f2, raw).map(lanes);
+        let [t0, t1, t2, t3] = transpose(f0, f1, f2, raw);
+        let frc = [lanes(t0), lanes(t1), lanes(t2), lanes(t3)];
         for k in 0..4 {
             sink.apply(q4[k], p4[k], frc[k]);
         }
@@ -620,7 +632,9 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
             *w = _mm256_add_pd(*w, touch(p));
         }
     }
-    sums.virial = w.map(lanes);
+    for (s, w) in sums.virial.iter_mut().zip(w) {
+        *s = lanes(w);
+    }
     sums.overlap = lanes(overlap);
     sums.contacts += contacts;
     for m in lanes(overlap_max) {
