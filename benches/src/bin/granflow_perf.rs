@@ -8,8 +8,8 @@
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
 //!               [--parallel-min 20000] [--force-block 4096]
-//! granflow-perf --alternate 1,2 [--ns 1e3,1e4,1e5] [--rounds 5]
-//!               [--particle-steps 5e7 | --steps N] [scene options as above]
+//! granflow-perf --alternate 1,2 [--ns 1e3,1e4,1e5] [--force-blocks 2048,4096]
+//!               [--rounds 5] [--particle-steps 5e7 | --steps N] [scene options as above]
 //! ```
 //! `--alternate T1,T2,..` builds each scene once (one packing per entry of
 //! `--ns`, or the `--n`/`--side` box), then per round runs a copy of every
@@ -22,6 +22,10 @@
 //! of its ratio to the first thread count (same scene) and of its cost per
 //! particle-step to the first scene's (same threads); `same_bits` says
 //! whether every thread count ended in the same state, bit for bit.
+//! `--force-blocks B1,B2,..` makes one scene per entry of `--ns` and per
+//! force block size (the same packing; each size sums the forces in its
+//! own fixed order, so the sizes differ in round-off only); with `--state
+//! FILE` each size has its checkpoint `FILE.bB`.
 //! `--force-block N` sets `force_block_particles` (particles per force
 //! block, a multiple of 128; engine docs, "Parallel determinism").
 //! `--state FILE` starts from the checkpoint FILE when it exists (written
@@ -53,6 +57,7 @@ use granflow_core::contact::NormalLaw;
 use granflow_core::engine::{Simulation, TimeStep};
 use granflow_core::Result;
 
+#[derive(Clone)]
 struct Args {
     law: String,
     phi: f64,
@@ -76,6 +81,7 @@ struct Args {
     mono: bool,
     parallel_min: Option<usize>,
     force_block: Option<usize>,
+    force_blocks: Vec<usize>,
     /// `--alternate`: thread counts to alternate (empty: the plain mode).
     alternate: Vec<usize>,
     /// `--ns`: particle counts of the alternated scenes.
@@ -119,6 +125,7 @@ fn parse() -> std::result::Result<Args, String> {
         mono: false,
         parallel_min: None,
         force_block: None,
+        force_blocks: Vec::new(),
         alternate: Vec::new(),
         ns: Vec::new(),
         rounds: 5,
@@ -164,6 +171,9 @@ fn parse() -> std::result::Result<Args, String> {
                 }
             }
             "--ns" => a.ns = list(&k, &v)?,
+            "--force-blocks" => {
+                a.force_blocks = list(&k, &v)?.into_iter().map(|b| b as usize).collect();
+            }
             "--rounds" => a.rounds = (num(&v)? as usize).max(1),
             "--particle-steps" => a.particle_steps = Some(num(&v)?),
             "--state" => a.state = Some(v),
@@ -175,6 +185,9 @@ fn parse() -> std::result::Result<Args, String> {
     }
     if a.state.is_some() && a.ns.len() > 1 {
         return Err("--state holds one scene: not with a list of --ns".into());
+    }
+    if !a.force_blocks.is_empty() && a.alternate.is_empty() {
+        return Err("--force-blocks is for --alternate (use --force-block)".into());
     }
     Ok(a)
 }
@@ -386,9 +399,22 @@ fn alternate(a: &Args) -> Result<()> {
                 .expect("thread pool")
         })
         .collect();
-    let scenes = (sides.iter())
-        .map(|&side| build(a, side))
-        .collect::<Result<Vec<_>>>()?;
+    let blocks: Vec<Option<usize>> = if a.force_blocks.is_empty() {
+        vec![a.force_block]
+    } else {
+        a.force_blocks.iter().map(|&b| Some(b)).collect()
+    };
+    let mut scenes = Vec::new();
+    for &side in &sides {
+        for &block in &blocks {
+            let mut b = a.clone();
+            b.force_block = block;
+            if let (Some(p), Some(n), true) = (&a.state, block, blocks.len() > 1) {
+                b.state = Some(format!("{p}.b{n}"));
+            }
+            scenes.push(build(&b, side)?);
+        }
+    }
     let steps: Vec<u64> = (scenes.iter())
         .map(|s| match (a.particle_steps, a.steps) {
             (Some(p), _) => (p / s.n_particles() as f64).ceil().max(1.0) as u64,
@@ -420,6 +446,7 @@ fn alternate(a: &Args) -> Result<()> {
                 }
                 let out = serde_json::json!({
                     "round": round, "n_particles": sim.n_particles(),
+                    "force_block": sim.spec().force_block_particles,
                     "threads": a.alternate[t], "steps": steps[k],
                     "wall_seconds": wall, "particle_steps_per_second": v,
                 });
@@ -433,6 +460,7 @@ fn alternate(a: &Args) -> Result<()> {
             let out = serde_json::json!({
                 "summary": true,
                 "n_particles": scenes[k].n_particles(),
+                "force_block": scenes[k].spec().force_block_particles,
                 "threads": a.alternate[t],
                 "rounds": a.rounds,
                 "median_particle_steps_per_second": of(&|r| r[k][t]),

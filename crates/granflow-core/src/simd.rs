@@ -452,9 +452,17 @@ pub(crate) fn pair_forces<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     sums: &mut PairSums,
     mut sink: S,
 ) -> S {
+    // One check for the whole call (a vectorised maximum) instead of two
+    // per pair (its pair and its code) in the AVX2 loop.
+    assert!(
+        hits.is_empty() || (largest_index(hits) as usize) < input.pair.len(),
+        "a pair within reach outside the listed pairs"
+    );
     #[cfg(target_arch = "x86_64")]
     if simd {
-        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`);
+        // every hit indexes `input.pair` and `input.code` (equal lengths,
+        // `PairInput`), checked above.
         return unsafe { pair_forces_avx2::<L, S, CLAMP>(input, hits, sums, sink) };
     }
     let _ = simd;
@@ -504,6 +512,9 @@ fn pair_force_scalar<L: NormalLaw, const CLAMP: bool>(
 /// transposed into component vectors, the forces transposed back into rows
 /// for `apply`, the sums kept in vectors (lane k = the k-th pair of a
 /// quad, as in the scalar loop); the last `hits.len() % 4` pairs scalar.
+///
+/// # Safety
+/// AVX2 and POPCNT; every entry of `hits` is below `input.pair.len()`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt")]
 unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
@@ -568,11 +579,17 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
             h4[2] as usize,
             h4[3] as usize,
         ];
-        let p4 = q4.map(|q| input.pair[q]);
-        let s4 = q4.map(|q| &input.shift[input.code[q] as usize & (IMAGE_TABLE - 1)]);
+        // SAFETY: every hit is below `pair.len() == code.len()` (the caller).
+        let (p4, c4) = unsafe {
+            (
+                q4.map(|q| *input.pair.get_unchecked(q)),
+                q4.map(|q| *input.code.get_unchecked(q)),
+            )
+        };
+        let s4 = c4.map(|c| &input.shift[c as usize & (IMAGE_TABLE - 1)]);
         // SAFETY: the pairs of a `PairInput` index inside `xr` and `vel`
-        // (checked by `PairInput::new`).
-        let row = |k: usize| unsafe { pair_row(input.xr, input.shift, p4[k], input.code[q4[k]]) };
+        // (checked by `PairInput::new` or `PairList::input`).
+        let row = |k: usize| unsafe { pair_row(input.xr, input.shift, p4[k], c4[k]) };
         let [d0, d1, d2, reach] = transpose(row(0), row(1), row(2), row(3));
         let dv = |k: usize| unsafe { dv_row(input.vel, p4[k], s4[k]) };
         let [v0, v1, v2, _] = transpose(dv(0), dv(1), dv(2), dv(3));
@@ -1079,6 +1096,27 @@ mod tests {
         let vel = vec![[0.0; 3]; 3];
         let shift = [[0.0; 4]; IMAGE_TABLE];
         let _ = PairInput::new((), &xr, &vel, &shift, &[[0, 1], [1, 3]], &[0, 0]);
+    }
+
+    /// A pair index past the listed pairs is refused before pass 2 loads
+    /// anything (the AVX2 loop reads the pairs unchecked).
+    #[test]
+    #[should_panic(expected = "a pair within reach outside the listed pairs")]
+    fn hits_outside_the_listed_pairs_are_refused() {
+        struct Nothing;
+        impl PairSink for Nothing {
+            #[inline(always)]
+            fn apply(&mut self, _: usize, _: [u32; 2], _: [f64; 4]) {}
+        }
+        let xr = vec![[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 1.0]];
+        let vel = vec![[0.0; 3]; 2];
+        let shift = [[0.0; 4]; IMAGE_TABLE];
+        let (pair, code) = ([[0u32, 1]; 4], [0u8; 4]);
+        let law = crate::contact::Linear::new(1.0, 0.0).unwrap();
+        let input = PairInput::new(law, &xr, &vel, &shift, &pair, &code);
+        let mut sums = PairSums::default();
+        let simd = avx2_available();
+        let _ = pair_forces::<_, _, false>(simd, &input, &[0, 1, 2, 4], &mut sums, Nothing);
     }
 
     /// The bound of a pair list follows every edit: a list is accepted for
