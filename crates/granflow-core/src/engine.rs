@@ -991,8 +991,10 @@ const KICK_DRIFT: u8 = 3;
 /// Arrays of one chunk of particles for [`particle_pass`].
 struct ParticleChunk<'a> {
     first: usize,
-    /// The summed forces (read by the gathering passes).
+    /// The summed forces (read by the gathering passes): `force + prev`
+    /// per particle, or `force` alone without `prev` (block 0).
     force: &'a [[f64; 3]],
+    prev: Option<&'a [[f64; 3]]>,
     inv_mass: &'a [f64],
     vel: &'a mut [[f64; 3]],
     acc: &'a mut [[f64; 3]],
@@ -1031,6 +1033,7 @@ fn particle_pass<const PASS: u8>(
         &mut c.disp[..len],
     );
     let (force, inv_mass) = (&c.force[..len], &c.inv_mass[..len]);
+    let prev = c.prev.map(|p| &p[..len]);
     // The common pass of a step, four-wide (same bits).
     let fast = if PASS == GATHER_KICK_DRIFT {
         let k = simd::KickDrift {
@@ -1039,7 +1042,7 @@ fn particle_pass<const PASS: u8>(
             half_dt,
             dt,
         };
-        simd::gather_kick_drift(simd, k, force, inv_mass, vel, accel, xr, disp)
+        simd::gather_kick_drift(simd, k, force, prev, inv_mass, vel, accel, xr, disp)
     } else {
         None
     };
@@ -1059,7 +1062,14 @@ fn particle_pass<const PASS: u8>(
             inv_mass[k],
         );
         if gather {
-            let f = force[k];
+            let f = match prev {
+                Some(p) => [
+                    force[k][0] + p[k][0],
+                    force[k][1] + p[k][1],
+                    force[k][2] + p[k][2],
+                ],
+                None => force[k],
+            };
             a[0] = f[0] * im;
             a[1] = f[1] * im;
             a[2] = f[2] * im;
@@ -1112,34 +1122,36 @@ fn force_layout(n: usize, block: usize) -> usize {
     block * (2 * nb - 1) + last
 }
 
-/// Complete the forces `own` of block `c` (particles from `c * block`):
-/// add `prev`, the forces on them from block `c - 1`, then subtract the halo
-/// entries aimed at them, source blocks in order and each bucket in pair
-/// order (module docs, "Parallel determinism"). `halo` holds every block's
-/// row of buckets (`nb` each).
-fn merge_halo(
+/// Prepare the forces of block `c` (particles from `c * block`) for the
+/// gather, which adds `own + prev` per particle (`prev`: the forces on them
+/// from block `c - 1`): subtract the halo entries aimed at them, source
+/// blocks in order and each bucket in pair order (module docs, "Parallel
+/// determinism"), each as `own = (own + prev) - F` with `prev` then set to
+/// `+0.0`. So a particle with halo entries ends with `((own + prev) - F1) -
+/// F2 ..` in `own` and the gather's `own + 0.0` leaves it unchanged: `own`
+/// is never `-0.0` (it starts at `+0.0`, and a round-to-nearest sum or
+/// difference is `-0.0` only from a `-0.0` operand in its place), so adding
+/// `+0.0` is exact. Every particle gets the same bits as completing
+/// `own + prev` first and subtracting the halo entries after, without a pass
+/// over the whole block. `halo` holds every block's row of buckets (`nb`
+/// each).
+fn apply_halo(
     halo: &[Vec<Halo>],
     nb: usize,
     c: usize,
     block: usize,
-    prev: &[[f64; 3]],
+    prev: &mut [[f64; 3]],
     own: &mut [[f64; 3]],
 ) {
-    let m = own.len();
-    for (o, p) in own
-        .as_flattened_mut()
-        .iter_mut()
-        .zip(&prev[..m].as_flattened()[..3 * m])
-    {
-        *o += *p;
-    }
     let base = c * block;
     for b in 0..c {
         for e in &halo[b * nb + c] {
-            let o = &mut own[e.k as usize - base];
-            o[0] -= e.f[0];
-            o[1] -= e.f[1];
-            o[2] -= e.f[2];
+            let k = e.k as usize - base;
+            let (o, p) = (&mut own[k], &mut prev[k]);
+            o[0] = (o[0] + p[0]) - e.f[0];
+            o[1] = (o[1] + p[1]) - e.f[1];
+            o[2] = (o[2] + p[2]) - e.f[2];
+            *p = [0.0; 3];
         }
     }
 }
@@ -1563,7 +1575,8 @@ impl Simulation {
     }
 
     /// One particle pass (`PASS`) over all particles, in force blocks (the
-    /// gathering passes first complete the block's forces, [`merge_halo`]) and chunks
+    /// gathering passes first subtract the block's halo entries,
+    /// [`apply_halo`], then add the two parts of each force) and chunks
     /// of [`PARTICLE_CHUNK`]; returns the first non-finite particle of a
     /// drift.
     fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
@@ -1583,9 +1596,13 @@ impl Simulation {
                          d: &mut [[f64; 3]],
                          s: &mut [DriftStats]| {
             let (prev, fr) = fr.split_at_mut(block);
-            if PASS != KICK_DRIFT && c > 0 {
-                merge_halo(halo, nb, c, block, prev, fr);
+            // Block 0 has no block before it.
+            let with_prev = PASS != KICK_DRIFT && c > 0;
+            if with_prev {
+                apply_halo(halo, nb, c, block, prev, fr);
             }
+            let prev: &[[f64; 3]] = if with_prev { &prev[..fr.len()] } else { &[] };
+            let mut prevs = prev.chunks(PARTICLE_CHUNK);
             let chunks = fr
                 .chunks(PARTICLE_CHUNK)
                 .zip(im.chunks(PARTICLE_CHUNK))
@@ -1598,6 +1615,7 @@ impl Simulation {
                 let c = ParticleChunk {
                     first: c * block + k * PARTICLE_CHUNK,
                     force: fr,
+                    prev: prevs.next(),
                     inv_mass: im,
                     vel: v,
                     acc: a,
@@ -2190,12 +2208,14 @@ mod tests {
         let vel: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
         let xr: Vec<[f64; 4]> = (0..n).map(|_| [u(), u(), u(), 0.5 + u()]).collect();
         let disp: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
-        let run = |simd: bool, force: &[[f64; 3]]| {
+        let prev: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
+        let run = |simd: bool, force: &[[f64; 3]], prev: Option<&[[f64; 3]]>| {
             let (mut v, mut a, mut x, mut d) =
                 (vel.clone(), vec![[0.0; 3]; n], xr.clone(), disp.clone());
             let c = ParticleChunk {
                 first: 0,
                 force,
+                prev,
                 inv_mass: &inv_mass,
                 vel: &mut v,
                 acc: &mut a,
@@ -2213,16 +2233,21 @@ mod tests {
                 .collect();
             (bits, st.max_disp.to_bits(), st.bad)
         };
-        let fine = run(true, &force);
-        assert_eq!(fine, run(false, &force));
+        let fine = run(true, &force, None);
+        assert_eq!(fine, run(false, &force, None));
         assert_eq!(fine.2, None);
+        // With the forces from the block before: the same bits both ways,
+        // and not those without them.
+        let two = run(true, &force, Some(&prev));
+        assert_eq!(two, run(false, &force, Some(&prev)));
+        assert_ne!(two.0, fine.0);
         // A non-finite force makes its particle's drift non-finite: both
         // passes report that particle.
         force[137][1] = f64::INFINITY;
         force[200][2] = f64::NAN;
-        let bad = run(true, &force);
+        let bad = run(true, &force, Some(&prev));
         assert_eq!(bad.2, Some(137));
-        assert_eq!(bad.2, run(false, &force).2);
+        assert_eq!(bad.2, run(false, &force, Some(&prev)).2);
     }
 
     /// In blocks of 128 particles a sheared box uses both ways a force
@@ -2256,14 +2281,30 @@ mod tests {
             "{nb} blocks: {next} grains with forces from the block before, {halo} halo entries"
         );
         assert!(halo > 0 && next > 0);
-        // After the gather each block's own part holds the complete forces
-        // on its grains: they sum to zero.
+        // After the gather each block's own part plus the part before it
+        // (the block before's, less what the halo entries folded into the
+        // own part) holds the complete forces on its grains: they sum to
+        // zero, and they are the grains' mass times acceleration.
         let mut total = [0.0f64; 3];
         let mut scale = 0.0f64;
         for c in 0..nb {
             let at = block + 2 * c * block;
-            for f in &sim.force[at..at + block.min(n - c * block)] {
-                (0..3).for_each(|k| total[k] += f[k]);
+            let m = block.min(n - c * block);
+            let (own, prev) = (
+                &sim.force[at..at + m],
+                &sim.force[at - block..at - block + m],
+            );
+            for (k, (o, p)) in own.iter().zip(prev).enumerate() {
+                let f: [f64; 3] = std::array::from_fn(|d| o[d] + p[d]);
+                let i = c * block + k;
+                let ma: [f64; 3] = std::array::from_fn(|d| sim.acc[i][d] / sim.inv_mass[i]);
+                for d in 0..3 {
+                    assert!(
+                        (f[d] - ma[d]).abs() <= 1e-12 * f[d].abs().max(1e-30),
+                        "{f:?} {ma:?}"
+                    );
+                }
+                (0..3).for_each(|d| total[d] += f[d]);
                 scale += f[0].abs() + f[1].abs() + f[2].abs();
             }
         }

@@ -787,7 +787,8 @@ pub(crate) struct KickDrift {
 /// The engine's particle pass "gather, closing half kick,
 /// opening half kick, drift" over one chunk, with AVX2 (one particle's three
 /// components per instruction, the scalar operations in the scalar order:
-/// the same bits): `a = F / m`, `v = (v + a dt/2) + a dt/2`,
+/// the same bits): `F = force + prev` (or `force` without `prev`),
+/// `a = F / m`, `v = (v + a dt/2) + a dt/2`,
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
 /// largest `|D|^2` (the same bits) and a finiteness check: the sum of
 /// every drifted coordinate and velocity (and radius), in lanes, of which
@@ -800,6 +801,7 @@ pub(crate) fn gather_kick_drift(
     simd: bool,
     k: KickDrift,
     force: &[[f64; 3]],
+    prev: Option<&[[f64; 3]]>,
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
     acc: &mut [[f64; 3]],
@@ -809,17 +811,28 @@ pub(crate) fn gather_kick_drift(
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
-        return Some(unsafe { gather_kick_drift_avx2(k, force, inv_mass, vel, acc, xr, disp) });
+        return Some(unsafe {
+            match prev {
+                Some(p) => {
+                    gather_kick_drift_avx2::<true>(k, force, p, inv_mass, vel, acc, xr, disp)
+                }
+                None => {
+                    gather_kick_drift_avx2::<false>(k, force, &[], inv_mass, vel, acc, xr, disp)
+                }
+            }
+        });
     }
-    let _ = (simd, k, force, inv_mass, vel, acc, xr, disp);
+    let _ = (simd, k, force, prev, inv_mass, vel, acc, xr, disp);
     None
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn gather_kick_drift_avx2(
+#[allow(clippy::too_many_arguments)]
+unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     k: KickDrift,
     force: &[[f64; 3]],
+    prev: &[[f64; 3]],
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
     acc: &mut [[f64; 3]],
@@ -854,13 +867,19 @@ unsafe fn gather_kick_drift_avx2(
     }
     let len = vel.len();
     let (force, inv_mass) = (&force[..len], &inv_mass[..len]);
+    let prev = if PREV { &prev[..len] } else { prev };
     let (acc, xr, disp) = (&mut acc[..len], &mut xr[..len], &mut disp[..len]);
     let (h, dt) = (_mm256_set1_pd(k.half_dt), _mm256_set1_pd(k.dt));
     // Largest squared displacement (lane 0); sum of every drifted
     // coordinate and velocity, per lane (only its finiteness is used).
     let (mut max2, mut check) = (_mm_setzero_pd(), _mm256_setzero_pd());
     for p in 0..len {
-        let a = _mm256_mul_pd(load3(&force[p]), _mm256_set1_pd(inv_mass[p]));
+        let f = if PREV {
+            _mm256_add_pd(load3(&force[p]), load3(&prev[p]))
+        } else {
+            load3(&force[p])
+        };
+        let a = _mm256_mul_pd(f, _mm256_set1_pd(inv_mass[p]));
         store3(&mut acc[p], a);
         let ah = _mm256_mul_pd(a, h);
         let v = _mm256_add_pd(_mm256_add_pd(load3(&vel[p]), ah), ah);
