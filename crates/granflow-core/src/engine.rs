@@ -24,8 +24,10 @@
 //! `(j, F)` into the bucket (this block, j's block). The gather of block c
 //! then adds to its own part the part block c - 1 wrote for it and
 //! subtracts the halo entries aimed at it, source blocks in order and pair
-//! order within each. So the force on particle k is, every sum in pair
-//! order,
+//! order within each (in one pass over the block: `apply_halo` folds the
+//! part before in where a halo entry applies, the gather adds the two parts
+//! as it reads them; the same operations). So the force on particle k is,
+//! every sum in pair order,
 //! ```text
 //! (0 - sum_{p: k second, same block} F_p + sum_{p: k first} F_p)
 //!   + (0 - sum_{p: k second, block before} F_p)
