@@ -797,12 +797,13 @@ pub(crate) const PAIR_BLOCK: usize = 256;
 /// Pass 2 of [`pair_rows`] after the force of a pair within reach is known
 /// ([`simd::pair_forces`], which also sums the stress and overlaps): scatter
 /// it, store it if asked, and follow the contact's birth.
-struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> {
+/// With `STORE` every pair force is also written to `f_pair` (a constant,
+/// so the common evaluations test nothing per pair).
+struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: bool> {
     /// First particle of the force block; particles per force block.
     base: usize,
     block: usize,
     step: u64,
-    store: bool,
     force: &'a mut [[f64; 3]],
     halo: &'a mut [Vec<Halo>],
     f_pair: &'a mut [[f64; 3]],
@@ -812,15 +813,15 @@ struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> {
     ended_steps: u64,
 }
 
-impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool> simd::PairSink
-    for Scatter<'_, TRACK, CLAMP, BLOCKED>
+impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: bool> simd::PairSink
+    for Scatter<'_, TRACK, CLAMP, BLOCKED, STORE>
 {
     #[inline(always)]
     fn apply(&mut self, q: usize, [i, j]: [u32; 2], frc: [f64; 4]) {
         let (i, j) = (i as usize, j as usize);
         let (f, raw) = ([frc[0], frc[1], frc[2]], frc[3]);
         let force = &mut *self.force;
-        if self.store {
+        if STORE {
             self.f_pair[q] = f;
         }
         if BLOCKED {
@@ -889,18 +890,45 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     f_pair: &mut [[f64; 3]],
     births: &mut [u64],
 ) -> PairStats {
+    if ctx.store {
+        pair_rows_with::<L, TRACK, CLAMP, BLOCKED, true>(
+            ctx, rows, base, force, halo, f_pair, births,
+        )
+    } else {
+        pair_rows_with::<L, TRACK, CLAMP, BLOCKED, false>(
+            ctx, rows, base, force, halo, f_pair, births,
+        )
+    }
+}
+
+/// [`pair_rows`] with `STORE == ctx.store`.
+#[allow(clippy::too_many_arguments)]
+fn pair_rows_with<
+    L: NormalLaw,
+    const TRACK: bool,
+    const CLAMP: bool,
+    const BLOCKED: bool,
+    const STORE: bool,
+>(
+    ctx: &PairCtx<'_, L>,
+    rows: std::ops::Range<usize>,
+    base: usize,
+    force: &mut [[f64; 3]],
+    halo: &mut [Vec<Halo>],
+    f_pair: &mut [[f64; 3]],
+    births: &mut [u64],
+) -> PairStats {
     let p0 = ctx.row_start[rows.start] as usize;
     let p_end = ctx.row_start[rows.end] as usize;
-    if ctx.store {
+    if STORE {
         f_pair[..p_end - p0].fill([0.0; 3]);
     }
     let input = ctx.input.part(p0..p_end);
     let n_pairs = p_end - p0;
-    let mut sink = Scatter::<TRACK, CLAMP, BLOCKED> {
+    let mut sink = Scatter::<TRACK, CLAMP, BLOCKED, STORE> {
         base,
         block: ctx.block,
         step: ctx.step,
-        store: ctx.store,
         force,
         halo,
         f_pair,
