@@ -753,13 +753,9 @@ impl SkinTuner {
 /// Everything the pair kernel reads (module docs, "One step").
 struct PairCtx<'a, L> {
     clamped: bool,
-    /// Image shift table `[S_x, S_y, S_z, k gdot Ly]` per image code.
-    shift: &'a [[f64; 4]; IMAGE_TABLE],
-    /// Unwrapped positions and radius packed per particle (one 32-byte load).
-    xr: &'a [[f64; 4]],
-    pair: &'a [[u32; 2]],
-    code: &'a [u8],
-    /// The whole list for the kernels, its indices checked against the
+    /// The whole list, the particles (unwrapped `[x, y, z, R]`, one 32-byte
+    /// load each; velocities) and the image shift table
+    /// `[S_x, S_y, S_z, k gdot Ly]`, the indices checked against the
     /// particles (`simd::PairList::input`).
     input: simd::PairInput<'a, L>,
     row_start: &'a [u32],
@@ -987,12 +983,13 @@ fn pair_rows_with<
 /// exceeds the limit for the smallest radius.
 fn worst_overlap<L>(ctx: &PairCtx<'_, L>, rows: std::ops::Range<usize>) -> (f64, usize) {
     let (mut worst, mut at) = (0.0f64, 0usize);
+    let (xr, shift, (pair, code)) = (ctx.input.xr(), ctx.input.shift(), ctx.input.pairs());
     for i in rows {
-        let a = ctx.xr[i];
+        let a = xr[i];
         for p in ctx.row_start[i] as usize..ctx.row_start[i + 1] as usize {
-            let j = ctx.pair[p][1] as usize;
-            let s = &ctx.shift[ctx.code[p] as usize & (IMAGE_TABLE - 1)];
-            let b = &ctx.xr[j];
+            let j = pair[p][1] as usize;
+            let s = &shift[code[p] as usize & (IMAGE_TABLE - 1)];
+            let b = &xr[j];
             let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             let reach = a[3] + b[3];
@@ -1205,7 +1202,7 @@ fn pair_blocks<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     stats: &mut [PairStats],
     halo: &mut [Vec<Halo>],
 ) {
-    let (n, block, rs) = (ctx.xr.len(), ctx.block, ctx.row_start);
+    let (n, block, rs) = (ctx.input.xr().len(), ctx.block, ctx.row_start);
     let nb = n.div_ceil(block);
     if hi - lo == 1 {
         let base = lo * block;
@@ -1542,10 +1539,6 @@ impl Simulation {
             .resize(n_chunks.max(1), PairStats::default());
         let ctx = PairCtx {
             clamped: self.spec.tension == Tension::Clamped,
-            shift: &self.shift,
-            xr: &self.xr,
-            pair: self.nl.list.pairs(),
-            code: self.nl.list.codes(),
             input: self.nl.list.input(law, &self.xr, &self.vel, &self.shift),
             row_start: &self.nl.row_start,
             step: self.step,

@@ -231,10 +231,24 @@ impl<'a, L> PairInput<'a, L> {
         pair: &'a [[u32; 2]],
         code: &'a [u8],
     ) -> Self {
-        let largest = largest_index(pair.as_flattened());
+        Self::checked(law, xr, vel, shift, pair, code, index_bound(pair))
+    }
+
+    /// Panics unless `bound` (one more than the largest index of `pair`,
+    /// [`index_bound`]) fits the particles and `code` has one entry per
+    /// pair.
+    fn checked(
+        law: L,
+        xr: &'a [[f64; 4]],
+        vel: &'a [[f64; 3]],
+        shift: &'a [[f64; 4]; IMAGE_TABLE],
+        pair: &'a [[u32; 2]],
+        code: &'a [u8],
+        bound: u32,
+    ) -> Self {
+        let fits = pair.is_empty() || (bound != 0 && bound as usize <= xr.len().min(vel.len()));
         assert!(
-            (pair.is_empty() || (largest as usize) < xr.len().min(vel.len()))
-                && code.len() == pair.len(),
+            fits && code.len() == pair.len(),
             "listed pairs outside the particles"
         );
         PairInput {
@@ -245,6 +259,21 @@ impl<'a, L> PairInput<'a, L> {
             pair,
             code,
         }
+    }
+
+    /// Unwrapped `[x, y, z, R]` per particle.
+    pub(crate) fn xr(&self) -> &'a [[f64; 4]] {
+        self.xr
+    }
+
+    /// The image shift table.
+    pub(crate) fn shift(&self) -> &'a [[f64; 4]; IMAGE_TABLE] {
+        self.shift
+    }
+
+    /// The pairs `[i, j]` and the image code of each.
+    pub(crate) fn pairs(&self) -> (&'a [[u32; 2]], &'a [u8]) {
+        (self.pair, self.code)
     }
 
     /// The pairs `range` (indices into the result count from
@@ -285,13 +314,18 @@ pub(crate) struct PairListEdit<'a> {
 
 impl Drop for PairListEdit<'_> {
     fn drop(&mut self) {
-        *self.bound = if self.pair.is_empty() {
-            0
-        } else {
-            // An index of u32::MAX makes the bound wrap to 0 with pairs
-            // present: refused by `input` as outside the particles.
-            largest_index(self.pair.as_flattened()).wrapping_add(1)
-        };
+        *self.bound = index_bound(self.pair);
+    }
+}
+
+/// One more than the largest particle index of `pair`, 0 when empty. An
+/// index of `u32::MAX` makes it wrap to 0 with pairs present, which
+/// [`PairInput`]'s check refuses as outside the particles.
+fn index_bound(pair: &[[u32; 2]]) -> u32 {
+    if pair.is_empty() {
+        0
+    } else {
+        largest_index(pair.as_flattened()).wrapping_add(1)
     }
 }
 
@@ -325,20 +359,7 @@ impl PairList {
         vel: &'a [[f64; 3]],
         shift: &'a [[f64; 4]; IMAGE_TABLE],
     ) -> PairInput<'a, L> {
-        let fits = self.pair.is_empty()
-            || (self.bound != 0 && self.bound as usize <= xr.len().min(vel.len()));
-        assert!(
-            fits && self.code.len() == self.pair.len(),
-            "listed pairs outside the particles"
-        );
-        PairInput {
-            law,
-            xr,
-            vel,
-            shift,
-            pair: &self.pair,
-            code: &self.code,
-        }
+        PairInput::checked(law, xr, vel, shift, &self.pair, &self.code, self.bound)
     }
 }
 
