@@ -40,7 +40,11 @@
 //! overlaps, counts, largest displacement) are reduced in chunk order. Each
 //! pair force is computed once (half list). With a single block (fewer
 //! particles than a block, as in the paper's scene) the pair loop scatters
-//! into one array and there is nothing to merge. The pair forces themselves
+//! into one array and there is nothing to merge. The fused particle pass
+//! of a step (gather, kicks, drift) sets every force entry it reads to
+//! +0.0, so the next pair loop accumulates into a cleared array without a
+//! clearing pass of its own (after any other pass it clears the array
+//! first). The pair forces themselves
 //! are stored only on the last evaluation of a [`Simulation::step`] call
 //! (for [`Simulation::contacts`]).
 //!
@@ -774,6 +778,9 @@ struct PairCtx<'a, L> {
     store: bool,
     /// Particles per force block.
     block: usize,
+    /// Clear the force array before the pair loop: false when the fused
+    /// particle pass left it zero (`Simulation::force_zero`).
+    clear: bool,
 }
 
 /// One force on a particle of a later force block (module docs, "Parallel
@@ -1019,9 +1026,10 @@ const KICK_DRIFT: u8 = 3;
 struct ParticleChunk<'a> {
     first: usize,
     /// The summed forces (read by the gathering passes): `force + prev`
-    /// per particle, or `force` alone without `prev` (block 0).
-    force: &'a [[f64; 3]],
-    prev: Option<&'a [[f64; 3]]>,
+    /// per particle, or `force` alone without `prev` (block 0); the fused
+    /// pass ([`GATHER_KICK_DRIFT`]) sets both to +0.0 as it reads them.
+    force: &'a mut [[f64; 3]],
+    prev: Option<&'a mut [[f64; 3]]>,
     inv_mass: &'a [f64],
     vel: &'a mut [[f64; 3]],
     acc: &'a mut [[f64; 3]],
@@ -1059,8 +1067,10 @@ fn particle_pass<const PASS: u8>(
         &mut c.xr[..len],
         &mut c.disp[..len],
     );
-    let (force, inv_mass) = (&c.force[..len], &c.inv_mass[..len]);
-    let prev = c.prev.map(|p| &p[..len]);
+    let (force, inv_mass) = (&mut c.force[..len], &c.inv_mass[..len]);
+    let mut prev = c.prev.map(|p| &mut p[..len]);
+    // The fused pass clears the forces it has read (for the next pair pass).
+    let clear = PASS == GATHER_KICK_DRIFT;
     // The common pass of a step, four-wide (same bits).
     let fast = if PASS == GATHER_KICK_DRIFT {
         let k = simd::KickDrift {
@@ -1069,7 +1079,17 @@ fn particle_pass<const PASS: u8>(
             half_dt,
             dt,
         };
-        simd::gather_kick_drift(simd, k, force, prev, inv_mass, vel, accel, xr, disp)
+        simd::gather_kick_drift(
+            simd,
+            k,
+            force,
+            prev.as_deref_mut(),
+            inv_mass,
+            vel,
+            accel,
+            xr,
+            disp,
+        )
     } else {
         None
     };
@@ -1089,14 +1109,23 @@ fn particle_pass<const PASS: u8>(
             inv_mass[k],
         );
         if gather {
-            let f = match prev {
-                Some(p) => [
-                    force[k][0] + p[k][0],
-                    force[k][1] + p[k][1],
-                    force[k][2] + p[k][2],
-                ],
+            let f = match &mut prev {
+                Some(p) => {
+                    let f = [
+                        force[k][0] + p[k][0],
+                        force[k][1] + p[k][1],
+                        force[k][2] + p[k][2],
+                    ];
+                    if clear {
+                        p[k] = [0.0; 3];
+                    }
+                    f
+                }
                 None => force[k],
             };
+            if clear {
+                force[k] = [0.0; 3];
+            }
             a[0] = f[0] * im;
             a[1] = f[1] * im;
             a[2] = f[2] * im;
@@ -1206,7 +1235,9 @@ fn pair_blocks<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     let nb = n.div_ceil(block);
     if hi - lo == 1 {
         let base = lo * block;
-        force.as_flattened_mut().fill(0.0);
+        if ctx.clear {
+            force.as_flattened_mut().fill(0.0);
+        }
         halo.iter_mut().for_each(Vec::clear);
         let (mut f_rest, mut b_rest) = (f_pair, births);
         for (k, st) in stats.iter_mut().enumerate() {
@@ -1288,6 +1319,10 @@ pub struct Simulation {
     f_pair: Vec<[f64; 3]>,
     /// Summed pair forces per particle, per force block ([`force_layout`]).
     force: Vec<[f64; 3]>,
+    /// Every entry of `force` is +0.0: the fused pass
+    /// ([`GATHER_KICK_DRIFT`]) clears what it reads, so the next pair pass
+    /// need not clear the array itself.
+    force_zero: bool,
     /// Halo buckets, `[source block][target block]` flattened.
     halo: Vec<Vec<Halo>>,
     shift: [[f64; 4]; IMAGE_TABLE],
@@ -1357,6 +1392,7 @@ impl Simulation {
             r_min: 0.0,
             f_pair: Vec::new(),
             force: Vec::new(),
+            force_zero: false,
             halo: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step: 0,
@@ -1547,10 +1583,14 @@ impl Simulation {
             simd: simd::avx2_available(),
             store,
             block: self.spec.force_block_particles,
+            clear: !self.force_zero,
         };
+        self.force_zero = false;
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
         let nb = n.div_ceil(ctx.block);
         self.halo.resize_with(nb * nb, Vec::new);
+        // (A new length only with a new force block size or particle count,
+        // and then `force_zero` is false: a new scene or a restored one.)
         self.force.resize(force_layout(n, ctx.block), [0.0; 3]);
         let (fo, fp, st, h) = (
             &mut self.force[ctx.block..],
@@ -1624,10 +1664,14 @@ impl Simulation {
             if with_prev {
                 apply_halo(halo, nb, c, block, prev, fr);
             }
-            let prev: &[[f64; 3]] = if with_prev { &prev[..fr.len()] } else { &[] };
-            let mut prevs = prev.chunks(PARTICLE_CHUNK);
+            let prev: &mut [[f64; 3]] = if with_prev {
+                &mut prev[..fr.len()]
+            } else {
+                &mut []
+            };
+            let mut prevs = prev.chunks_mut(PARTICLE_CHUNK);
             let chunks = fr
-                .chunks(PARTICLE_CHUNK)
+                .chunks_mut(PARTICLE_CHUNK)
                 .zip(im.chunks(PARTICLE_CHUNK))
                 .zip(v.chunks_mut(PARTICLE_CHUNK))
                 .zip(a.chunks_mut(PARTICLE_CHUNK))
@@ -1676,6 +1720,9 @@ impl Simulation {
             {
                 run_block(c, fr, im, v, a, x, d, s);
             }
+        }
+        if PASS == GATHER_KICK_DRIFT {
+            self.force_zero = true;
         }
         if PASS == GATHER || PASS == GATHER_KICK {
             return None;
@@ -2212,7 +2259,8 @@ mod tests {
     use super::*;
 
     /// The AVX2 "gather, kick, kick, drift" pass ([`simd::gather_kick_drift`])
-    /// and the scalar loop of [`particle_pass`] give the same bits.
+    /// and the scalar loop of [`particle_pass`] give the same bits, and both
+    /// leave the forces they read at +0.0.
     #[test]
     fn the_four_wide_particle_pass_gives_the_scalar_bits() {
         if !simd::avx2_available() {
@@ -2235,10 +2283,11 @@ mod tests {
         let run = |simd: bool, force: &[[f64; 3]], prev: Option<&[[f64; 3]]>| {
             let (mut v, mut a, mut x, mut d) =
                 (vel.clone(), vec![[0.0; 3]; n], xr.clone(), disp.clone());
+            let (mut f, mut p) = (force.to_vec(), prev.map(<[_]>::to_vec));
             let c = ParticleChunk {
                 first: 0,
-                force,
-                prev,
+                force: &mut f,
+                prev: p.as_deref_mut(),
                 inv_mass: &inv_mass,
                 vel: &mut v,
                 acc: &mut a,
@@ -2246,6 +2295,8 @@ mod tests {
                 disp: &mut d,
             };
             let st = particle_pass::<GATHER_KICK_DRIFT>(simd, 0.7, 0.3, 1e-3, 2e-3, c);
+            let read = f.iter().chain(p.iter().flatten()).flatten();
+            assert!(read.into_iter().all(|e| e.to_bits() == 0), "forces left");
             let bits: Vec<u64> = v
                 .iter()
                 .chain(&a)

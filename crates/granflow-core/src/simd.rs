@@ -810,6 +810,7 @@ pub(crate) struct KickDrift {
 /// components per instruction, the scalar operations in the scalar order:
 /// the same bits): `F = force + prev` (or `force` without `prev`),
 /// `a = F / m`, `v = (v + a dt/2) + a dt/2`,
+/// then `force` and `prev` set to +0.0 (for the next pair pass),
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
 /// largest `|D|^2` (the same bits) and a finiteness check: the sum of
 /// every drifted coordinate and velocity (and radius), in lanes, of which
@@ -821,8 +822,8 @@ pub(crate) struct KickDrift {
 pub(crate) fn gather_kick_drift(
     simd: bool,
     k: KickDrift,
-    force: &[[f64; 3]],
-    prev: Option<&[[f64; 3]]>,
+    force: &mut [[f64; 3]],
+    prev: Option<&mut [[f64; 3]]>,
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
     acc: &mut [[f64; 3]],
@@ -838,7 +839,7 @@ pub(crate) fn gather_kick_drift(
                     gather_kick_drift_avx2::<true>(k, force, p, inv_mass, vel, acc, xr, disp)
                 }
                 None => {
-                    gather_kick_drift_avx2::<false>(k, force, &[], inv_mass, vel, acc, xr, disp)
+                    gather_kick_drift_avx2::<false>(k, force, &mut [], inv_mass, vel, acc, xr, disp)
                 }
             }
         });
@@ -852,8 +853,8 @@ pub(crate) fn gather_kick_drift(
 #[allow(clippy::too_many_arguments)]
 unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     k: KickDrift,
-    force: &[[f64; 3]],
-    prev: &[[f64; 3]],
+    force: &mut [[f64; 3]],
+    prev: &mut [[f64; 3]],
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
     acc: &mut [[f64; 3]],
@@ -887,8 +888,8 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
         out
     }
     let len = vel.len();
-    let (force, inv_mass) = (&force[..len], &inv_mass[..len]);
-    let prev = if PREV { &prev[..len] } else { prev };
+    let (force, inv_mass) = (&mut force[..len], &inv_mass[..len]);
+    let prev = if PREV { &mut prev[..len] } else { prev };
     let (acc, xr, disp) = (&mut acc[..len], &mut xr[..len], &mut disp[..len]);
     let (h, dt) = (_mm256_set1_pd(k.half_dt), _mm256_set1_pd(k.dt));
     // Largest squared displacement (lane 0); sum of every drifted
@@ -900,6 +901,11 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
         } else {
             load3(&force[p])
         };
+        // Cleared for the next pair pass while the lines are in cache.
+        force[p] = [0.0; 3];
+        if PREV {
+            prev[p] = [0.0; 3];
+        }
         let a = _mm256_mul_pd(f, _mm256_set1_pd(inv_mass[p]));
         store3(&mut acc[p], a);
         let ah = _mm256_mul_pd(a, h);
