@@ -4,7 +4,7 @@
 //! ```text
 //! granflow-perf [--law linear|hertz-quarter|hertz-half] [--phi 0.6] [--s 0.01]
 //!               [--side 10 | --n 1135] [--steps 20000 | --strain X] [--threads 1]
-//!               [--fraction 50] [--skin auto | 0.2] [--track] [--seed 1]
+//!               [--fraction 50] [--skin auto | 0.2] [--inner-skin 0.05 | off] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
 //!               [--parallel-min 20000] [--force-block 4096]
@@ -37,6 +37,9 @@
 //! step runs on one thread; 0 makes `--threads 2` parallel at any size).
 //! `--skin X` fixes the Verlet skin at X D; without it (or `--skin auto`)
 //! the engine tunes it from 0.2 D (`SimulationSpec::adaptive_skin`).
+//! `--inner-skin X` sets the inner list's skin to X D (default 0.05,
+//! `SimulationSpec::inner_skin`; same bits, less work per step), `off`
+//! uses the cell build's list alone.
 //! `--max-overlap` sets `max_overlap_over_radius` (the overlap safety limit,
 //! a fraction of the smaller radius in (0, 1]; default 0.5): the paper's
 //! S = 10^-0.5 points with the linear law and beta = 1/4 at high phi need 1.
@@ -70,6 +73,9 @@ struct Args {
     fraction: f64,
     /// None: adaptive.
     skin: Option<f64>,
+    /// `--inner-skin X | off` (D): the inner list
+    /// (`SimulationSpec::inner_skin`); None: the spec's default.
+    inner_skin: Option<Option<f64>>,
     track: bool,
     seed: u64,
     avg_from: f64,
@@ -114,6 +120,7 @@ fn parse() -> std::result::Result<Args, String> {
         threads: 1,
         fraction: 50.0,
         skin: None,
+        inner_skin: None,
         track: false,
         seed: 1,
         avg_from: 0.0,
@@ -155,6 +162,7 @@ fn parse() -> std::result::Result<Args, String> {
             "--threads" => a.threads = num(&v)? as usize,
             "--fraction" => a.fraction = num(&v)?,
             "--skin" => a.skin = if v == "auto" { None } else { Some(num(&v)?) },
+            "--inner-skin" => a.inner_skin = Some(if v == "off" { None } else { Some(num(&v)?) }),
             "--seed" => a.seed = num(&v)? as u64,
             "--parallel-min" => a.parallel_min = Some(num(&v)? as usize),
             "--force-block" => a.force_block = Some(num(&v)? as usize),
@@ -270,6 +278,9 @@ fn spec_of(a: &Args, side: f64) -> Result<granflow_core::engine::SimulationSpec>
         spec.skin = skin;
         spec.adaptive_skin = false;
     }
+    if let Some(x) = a.inner_skin {
+        spec.inner_skin = x;
+    }
     spec.seed = a.seed;
     if let Some(n) = a.parallel_min {
         spec.parallel_min_particles = n;
@@ -359,6 +370,8 @@ fn one(a: &Args, first: bool) -> Result<String> {
         "neighbor_rebuilds": s.neighbor_rebuilds,
         "skin_over_d": s.skin_over_d,
         "listed_pairs": sim.neighbor_pairs(),
+        "outer_pairs": sim.outer_neighbor_pairs(),
+        "inner_filters": sim.inner_filters(),
         "avg_samples": tail.len(),
         "tau_xy": txy, "tau_yy": tyy, "coordination": z,
         "shear_rate_per_s": run.shear_rate_per_s,

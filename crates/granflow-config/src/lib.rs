@@ -94,6 +94,7 @@ pub const KNOWN_KEYS: &[&str] = &[
     "run.target_relative_error",
     "run.max_overlap_over_radius",
     "run.skin",
+    "run.inner_skin",
     "output.snapshots",
     "output.contact_durations",
 ];
@@ -515,6 +516,16 @@ fn validate(f: &CaseFile) -> Result<(), Invalid> {
         }
         _ => {}
     }
+    const INNER: &str = "\"off\" or a fraction of D in (0, 1] (default 0.05)";
+    match &f.run.inner_skin {
+        Some(schema::Skin::Fixed(x)) if !(x.is_finite() && *x > 0.0 && *x <= 1.0) => {
+            return Err(bad("run.inner_skin", x, INNER));
+        }
+        Some(schema::Skin::Named(name)) if name != "off" => {
+            return Err(bad("run.inner_skin", format!("{name:?}"), INNER));
+        }
+        _ => {}
+    }
     if let Some(n) = f.output.snapshots {
         if n > 10_000 {
             return Err(bad("output.snapshots", n, "at most 10000 snapshots"));
@@ -571,6 +582,7 @@ seed = 1
             "run.dt.of" => "\"law\"",
             "run.seed" => "3",
             "run.skin" => "\"auto\"",
+            "run.inner_skin" => "\"off\"",
             "output.snapshots" => "2",
             "output.contact_durations" => "false",
             "contact.alpha" => "1",

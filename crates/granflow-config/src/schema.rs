@@ -151,6 +151,9 @@ pub struct Run {
     /// Verlet skin: `"auto"` (default: tuned during the run from 0.2 D) or
     /// a fixed fraction of D in (0, 1].
     pub skin: Option<Skin>,
+    /// Inner neighbour list: its skin as a fraction of D in (0, 1]
+    /// (default 0.05), or `"off"`. Changes the cost only, never a result.
+    pub inner_skin: Option<Skin>,
 }
 
 /// `run.skin`: `"auto"` or a fraction of D.

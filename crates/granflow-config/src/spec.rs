@@ -80,6 +80,11 @@ impl Case {
             spec.skin = x;
             spec.adaptive_skin = false;
         }
+        match f.run.inner_skin {
+            Some(crate::schema::Skin::Fixed(x)) => spec.inner_skin = Some(x),
+            Some(crate::schema::Skin::Named(_)) => spec.inner_skin = None, // "off" (validated)
+            None => {}
+        }
         let run = spec.validate().map_err(|e| {
             let (key, message) = core_invalid(e);
             // The engine names the box and the time step by its own field names.

@@ -149,6 +149,10 @@ pub const SKIN_MAX_OVER_D: f64 = 1.0;
 /// Adaptive skin: the cost of building the list for one particle in units
 /// of one within-reach test of a listed pair (measured, docs/performance.md).
 pub const BUILD_COST_IN_PAIR_TESTS: f64 = 120.0;
+/// Default inner list skin over D ([`SimulationSpec::inner_skin`]): about
+/// 30 % fewer pairs tested per step than the 0.2 D skin in the paper's
+/// scene, filtered every 13 steps at S = 0.01 (docs/performance.md, round 9).
+pub const INNER_SKIN_OVER_D: f64 = 0.05;
 /// Default of [`SimulationSpec::max_overlap_over_radius`]: a run stops when
 /// an overlap exceeds this fraction of the smaller radius.
 pub const MAX_OVERLAP_OVER_RADIUS: f64 = 0.5;
@@ -221,6 +225,12 @@ pub struct SimulationSpec {
     pub track_contact_durations: bool,
     /// Verlet skin as a fraction of D (with `adaptive_skin`, its start value).
     pub skin: f64,
+    /// Inner list skin as a fraction of D ([`crate::neighbor`], "Inner
+    /// list"; default [`INNER_SKIN_OVER_D`]), used while below the skin and
+    /// while it pays ([`crate::neighbor::INNER_MIN_STEPS`]); None for a
+    /// single list. Only the work per step depends on it: every result is
+    /// the same bits.
+    pub inner_skin: Option<f64>,
     /// Tune the skin during the run for the fewest operations per step
     /// (module docs, "Adaptive skin"); results stay deterministic.
     pub adaptive_skin: bool,
@@ -271,6 +281,7 @@ impl SimulationSpec {
             sample_interval: 100,
             track_contact_durations: true,
             skin: 0.2,
+            inner_skin: Some(INNER_SKIN_OVER_D),
             adaptive_skin: true,
             parallel_min_particles: PARALLEL_MIN_PARTICLES,
             force_block_particles: FORCE_BLOCK_PARTICLES,
@@ -305,6 +316,11 @@ impl SimulationSpec {
                 self.skin,
                 "a fraction of D in (0, 1]",
             ));
+        }
+        if let Some(s) = self.inner_skin {
+            if !(s.is_finite() && s > 0.0 && s <= 1.0) {
+                return Err(Error::invalid("inner_skin", s, "a fraction of D in (0, 1]"));
+            }
         }
         let b = self.force_block_particles;
         if b == 0 || b % PARTICLE_CHUNK != 0 {
@@ -647,6 +663,9 @@ pub struct Summary {
 #[derive(Debug, Clone, Copy, Default)]
 struct DriftStats {
     max_disp: f64,
+    /// Bound on the peculiar speeds `|v - u x̂|` of the drift (m/s): the
+    /// root of the summed largest squares of the components.
+    max_speed: f64,
     bad: Option<usize>,
 }
 
@@ -940,17 +959,27 @@ fn pair_rows_with<
         ended_steps: 0,
     };
     let mut sums = simd::PairSums::default();
-    let mut hits = [0u32; PAIR_BLOCK];
+    // The hits of a block after the (at most 3) `carry` hits of the blocks
+    // before that pass 2 has not taken yet: pass 2 takes whole quads until
+    // the last block, so the k-th pair within reach of the chunk goes to
+    // lane k % 4 of the sums however the pairs are cut into blocks (the
+    // same statistics with or without the inner list).
+    let mut buf = [0u32; PAIR_BLOCK + 4];
+    let mut carry = 0;
     let mut start = 0;
     while start < n_pairs {
         let end = (start + PAIR_BLOCK).min(n_pairs);
         // Pass 1: which pairs are within reach.
-        let n_hits = simd::reach_hits(ctx.simd, &input, start..end, &mut hits);
+        let free: &mut [u32; PAIR_BLOCK] = (&mut buf[carry..carry + PAIR_BLOCK])
+            .try_into()
+            .expect("PAIR_BLOCK entries");
+        let n_new = simd::reach_hits(ctx.simd, &input, start..end, free);
         if TRACK {
             // Contacts that ended by separation (rare: predictable).
+            let hits = &buf[carry..carry + n_new];
             let mut h = 0;
             for (q, b) in sink.births.iter_mut().enumerate().take(end).skip(start) {
-                let hit = h < n_hits && hits[h] as usize == q;
+                let hit = h < n_new && hits[h] as usize == q;
                 h += hit as usize;
                 if !hit && *b != NO_CONTACT {
                     sink.ended += 1;
@@ -959,8 +988,17 @@ fn pair_rows_with<
                 }
             }
         }
-        // Pass 2: the forces of the pairs within reach, scattered.
-        sink = simd::pair_forces::<L, _, CLAMP>(ctx.simd, &input, &hits[..n_hits], &mut sums, sink);
+        // Pass 2: the forces of the pairs within reach, scattered in pair
+        // order (whole quads, and the rest at the last block).
+        let n_hits = carry + n_new;
+        let take = if end == n_pairs {
+            n_hits
+        } else {
+            n_hits - n_hits % 4
+        };
+        sink = simd::pair_forces::<L, _, CLAMP>(ctx.simd, &input, &buf[..take], &mut sums, sink);
+        buf.copy_within(take..n_hits, 0);
+        carry = n_hits - take;
         start = end;
     }
     let mut st = PairStats {
@@ -1053,6 +1091,8 @@ fn particle_pass<const PASS: u8>(
     use crate::integrate::{drift, kick};
     let mut st = DriftStats::default();
     let mut max2 = 0.0f64;
+    // The largest square of each peculiar velocity component.
+    let mut speed2 = [0.0f64; 3];
     // Sum of every drifted coordinate and velocity: a NaN or infinity
     // anywhere makes it non-finite (then the chunk is searched again).
     let mut check = 0.0f64;
@@ -1094,8 +1134,8 @@ fn particle_pass<const PASS: u8>(
         None
     };
     let scalar_len = match fast {
-        Some((m, c)) => {
-            (max2, check) = (m, c);
+        Some((m, c, v)) => {
+            (max2, check, speed2) = (m, c, [v, 0.0, 0.0]);
             0
         }
         None => len,
@@ -1140,9 +1180,16 @@ fn particle_pass<const PASS: u8>(
             v[0] = kick(v[0], a[0], half_dt);
             v[1] = kick(v[1], a[1], half_dt);
             v[2] = kick(v[2], a[2], half_dt);
-            d[0] += (v[0] - u) * dt;
-            d[1] += v[1] * dt;
-            d[2] += v[2] * dt;
+            let pec = [v[0] - u, v[1], v[2]];
+            d[0] += pec[0] * dt;
+            d[1] += pec[1] * dt;
+            d[2] += pec[2] * dt;
+            for (m, p) in speed2.iter_mut().zip(pec) {
+                // (max_pd's operand order: NaN keeps the old maximum.)
+                if p * p > *m {
+                    *m = p * p;
+                }
+            }
             r[0] = drift(r[0], v[0], dt);
             r[1] = drift(r[1], v[1], dt);
             r[2] = drift(r[2], v[2], dt);
@@ -1161,6 +1208,7 @@ fn particle_pass<const PASS: u8>(
         st.bad = st.bad.map(|k| c.first + k);
     }
     st.max_disp = max2.sqrt();
+    st.max_speed = ((speed2[0] + speed2[1]) + speed2[2]).sqrt();
     st
 }
 
@@ -1368,13 +1416,14 @@ impl Simulation {
             spec.fluctuation,
             &mut rng,
         );
-        let nl = NeighborList::new(
+        let mut nl = NeighborList::new(
             run.n_particles,
             r_max,
             spec.skin * d,
             &domain,
             spec.track_contact_durations,
         )?;
+        nl.set_inner_skin(spec.inner_skin.map(|s| s * d));
         let mass = particles.mass.clone();
         let inv_mass = particles.inv_mass.clone();
         let mut sim = Simulation {
@@ -1470,6 +1519,10 @@ impl Simulation {
         self.ended.steps += e.steps;
         self.build_step = self.step;
         self.update_shifts();
+        // (The stored pair forces are stale after a build until the next
+        // evaluation that stores them, with or without the inner list.)
+        self.nl
+            .split_inner(&self.xr, &self.vel, &self.shift, parallel);
     }
 
     /// Whether steps run on the rayon pool: with more than one thread and
@@ -1488,7 +1541,7 @@ impl Simulation {
         let steps = self.nl.steps_since_rebuild();
         if let Some(new) =
             self.skin_tuner
-                .next_skin(steps, self.nl.pairs().len(), self.xr.len(), skin, lo, hi)
+                .next_skin(steps, self.nl.outer_pairs(), self.xr.len(), skin, lo, hi)
         {
             if new != skin {
                 // Within max_skin: cannot fail.
@@ -1727,15 +1780,16 @@ impl Simulation {
         if PASS == GATHER || PASS == GATHER_KICK {
             return None;
         }
-        let mut max_disp = 0.0f64;
+        let (mut max_disp, mut max_speed) = (0.0f64, 0.0f64);
         let mut bad = None;
         for s in self.drift_stats.iter() {
             max_disp = max_disp.max(s.max_disp);
+            max_speed = max_speed.max(s.max_speed);
             if bad.is_none() {
                 bad = s.bad;
             }
         }
-        self.nl.record_step(max_disp);
+        self.nl.record_step(max_disp, max_speed * dt);
         bad
     }
 
@@ -1770,6 +1824,13 @@ impl Simulation {
                 self.rebuild(parallel);
             } else {
                 self.update_shifts();
+                if self
+                    .nl
+                    .needs_inner_filter(self.run.shear_rate_per_s, self.run.dt)
+                {
+                    self.nl
+                        .filter_inner(&self.xr, &self.vel, &self.shift, parallel);
+                }
             }
             let store = self.step == end;
             if let Err(e) = self.pair_forces::<L, TRACK>(law, parallel, store) {
@@ -2151,9 +2212,20 @@ impl Simulation {
         self.nl.rebuilds()
     }
 
-    /// Listed pairs of the Verlet list.
+    /// Listed pairs of the Verlet list in use (the inner list, if any).
     pub fn neighbor_pairs(&self) -> usize {
         self.nl.pairs().len()
+    }
+
+    /// Pairs of the cell build's list: [`neighbor_pairs`](Self::neighbor_pairs)
+    /// unless an inner list is in use ([`SimulationSpec::inner_skin`]).
+    pub fn outer_neighbor_pairs(&self) -> usize {
+        self.nl.outer_pairs()
+    }
+
+    /// Inner-list filters so far (those at builds included; 0 without one).
+    pub fn inner_filters(&self) -> u64 {
+        self.nl.inner_filters()
     }
 
     /// The touching pairs with their overlaps, branch vectors and forces

@@ -54,8 +54,24 @@
 //! can be missed while this bound stays `<= skin`; the engine rebuilds on the
 //! first step where it exceeds `skin` (before evaluating forces). Without shear
 //! it reduces to the classical `2 max |D| > skin`.
+//!
+//! # Inner list
+//! With an inner skin `s_in < skin` ([`NeighborList::set_inner_skin`]) the
+//! cell build's list (the *outer* list) is kept aside and the kernels use
+//! the *inner* list: the outer pairs with `|r_ij| < R_i + R_j + s_in`, in
+//! the same order, plus every pair flagged as touching (contact births).
+//! It is filtered again from the outer list (a pass over its pairs, no
+//! cells) whenever the same bound, counted from the inner filter, exceeds
+//! `s_in`: `2M' + gdot t' (2 R_max + 4M') > s_in`, with `t'` the time since
+//! the filter and `M' = sum_steps max_i |v_i - gdot (y_i - Ly/2) x̂| dt`, which
+//! bounds every `|D_i(t) - D_i(t')|` (the outer criterion keeps its own `M`
+//! and is unchanged). The pairs within reach are the same, in the same
+//! order, with or without the inner list, so the forces, the statistics and
+//! every result are the same bits; only the work per step changes (fewer
+//! pairs tested per step, a filter every few steps).
 
 use crate::domain::LeesEdwards;
+use crate::engine::IMAGE_TABLE;
 use crate::error::{Error, Result};
 use crate::simd::PairList;
 
@@ -116,6 +132,135 @@ pub struct NeighborList {
     max_disp: f64,
     steps_since: u64,
     rebuilds: u64,
+    /// The requested inner skin (m), if any (module docs, "Inner list").
+    inner_skin: Option<f64>,
+    /// The outer list while the inner one is in use.
+    inner: Inner,
+}
+
+/// The outer list and the inner list's bookkeeping (module docs, "Inner
+/// list"); `active` is false when `list` is the cell build's list itself.
+#[derive(Debug, Clone, Default)]
+struct Inner {
+    active: bool,
+    /// The skin (m) of the inner list in use.
+    skin: f64,
+    outer: PairList,
+    outer_row_start: Vec<u32>,
+    /// Index in `outer` of each pair of the inner list.
+    of: Vec<u32>,
+    /// The previous filter's `of`, births and row starts (buffers).
+    old_of: Vec<u32>,
+    old_birth: Vec<u64>,
+    old_row_start: Vec<u32>,
+    /// Per-chunk output of the filter.
+    chunks: Vec<FilterOut>,
+    /// `M'` (m): the summed largest step displacements since the filter.
+    path: f64,
+    steps: u64,
+    filters: u64,
+    /// Filters since the last build; the steps and filters of the build
+    /// interval before it (None before the first build).
+    epoch_filters: u64,
+    last_epoch: Option<(u64, u64)>,
+}
+
+/// Fewest steps an inner list must last between filters to be used: a
+/// filter costs about 1.6 pass-1 tests per outer pair (callgrind, paper
+/// scene), and the inner list saves about 30 % of the tests, so it pays
+/// from about 5 steps per filter; 8 leaves a margin (docs/performance.md,
+/// round 9).
+pub const INNER_MIN_STEPS: f64 = 8.0;
+
+/// One chunk of rows of the inner filter: the kept outer pairs (index,
+/// birth, pair, code) and the pairs per row.
+#[derive(Debug, Clone, Default)]
+struct FilterOut {
+    of: Vec<u32>,
+    birth: Vec<u64>,
+    pair: Vec<[u32; 2]>,
+    code: Vec<u8>,
+    counts: Vec<u32>,
+}
+
+/// What the inner filter reads (module docs, "Inner list").
+struct FilterCtx<'a> {
+    /// The outer list against the particles.
+    input: crate::simd::PairInput<'a, ()>,
+    outer_row_start: &'a [u32],
+    /// The inner list before (outer indices, births, row starts).
+    old_row_start: &'a [u32],
+    old_of: &'a [u32],
+    old_birth: &'a [u64],
+    skin: f64,
+    track: bool,
+    simd: bool,
+}
+
+impl FilterCtx<'_> {
+    /// The outer pairs of `rows` within `R_i + R_j + s_in`
+    /// ([`crate::simd::reach_hits_padded`]) or flagged as touching in the
+    /// inner list before, in order, with their births.
+    fn rows(&self, rows: std::ops::Range<usize>, out: &mut FilterOut) {
+        use crate::engine::PAIR_BLOCK;
+        out.of.clear();
+        out.birth.clear();
+        let (o0, o1) = (
+            self.outer_row_start[rows.start] as usize,
+            self.outer_row_start[rows.end] as usize,
+        );
+        let old_end = self.old_row_start[rows.end] as usize;
+        let mut at = self.old_row_start[rows.start] as usize;
+        // The old inner pairs before outer pair `q` (not within the padded
+        // reach): kept while flagged as touching.
+        let keep_before = |q: usize, out: &mut FilterOut, at: &mut usize| {
+            while *at < old_end && (self.old_of[*at] as usize) < q {
+                if self.old_birth[*at] != NO_CONTACT {
+                    out.of.push(self.old_of[*at]);
+                    out.birth.push(self.old_birth[*at]);
+                }
+                *at += 1;
+            }
+        };
+        let mut hits = [0u32; PAIR_BLOCK];
+        let mut start = o0;
+        while start < o1 {
+            let end = (start + PAIR_BLOCK).min(o1);
+            let n = crate::simd::reach_hits_padded(
+                self.simd,
+                &self.input,
+                start..end,
+                self.skin,
+                &mut hits,
+            );
+            if self.track {
+                for &q in &hits[..n] {
+                    keep_before(q as usize, out, &mut at);
+                    let mut born = NO_CONTACT;
+                    if at < old_end && self.old_of[at] == q {
+                        born = self.old_birth[at];
+                        at += 1;
+                    }
+                    out.of.push(q);
+                    out.birth.push(born);
+                }
+                keep_before(end, out, &mut at);
+            } else {
+                out.of.extend_from_slice(&hits[..n]);
+            }
+            start = end;
+        }
+        let (pairs, codes) = self.input.pairs();
+        out.pair.clear();
+        out.pair.extend(out.of.iter().map(|&o| pairs[o as usize]));
+        out.code.clear();
+        out.code.extend(out.of.iter().map(|&o| codes[o as usize]));
+        out.counts.clear();
+        out.counts.resize(rows.len(), 0);
+        for p in &out.pair {
+            out.counts[p[0] as usize - rows.start] += 1;
+        }
+    }
 }
 
 impl NeighborList {
@@ -170,6 +315,8 @@ impl NeighborList {
             max_disp: 0.0,
             steps_since: 0,
             rebuilds: 0,
+            inner_skin: None,
+            inner: Inner::default(),
         })
     }
 
@@ -254,13 +401,17 @@ impl NeighborList {
         self.steps_since
     }
 
-    /// Record one more step whose largest non-affine displacement is
-    /// `max_disp` (m); updates the running maximum `M`.
-    pub fn record_step(&mut self, max_disp: f64) {
+    /// Record one more step whose largest non-affine displacement since the
+    /// build is `max_disp` (m) and whose largest displacement in the step
+    /// itself (peculiar speed times dt) is `max_step` (m); updates the
+    /// running maximum `M` and the inner list's `M'` (module docs).
+    pub fn record_step(&mut self, max_disp: f64, max_step: f64) {
         self.steps_since += 1;
         if max_disp > self.max_disp {
             self.max_disp = max_disp;
         }
+        self.inner.path += max_step;
+        self.inner.steps += 1;
     }
 
     /// The displacement bound `2M + gdot t (2 R_max + 4M)` (m) of the module
@@ -273,6 +424,160 @@ impl NeighborList {
     /// True when [`displacement_bound`](Self::displacement_bound) exceeds the skin.
     pub fn needs_rebuild(&self, shear_rate: f64, dt: f64) -> bool {
         self.displacement_bound(shear_rate, self.steps_since as f64 * dt) > self.skin
+    }
+
+    /// Use an inner list of skin `skin` (m) from the next build on, or none
+    /// (module docs, "Inner list"); an inner skin at least the outer one
+    /// means none. Only the work per step depends on it, never a result.
+    pub fn set_inner_skin(&mut self, skin: Option<f64>) {
+        self.inner_skin = skin;
+    }
+
+    /// Whether the kernels use an inner list now.
+    pub fn inner_active(&self) -> bool {
+        self.inner.active
+    }
+
+    /// With an inner list in use, the index in the outer list of each of
+    /// its pairs.
+    pub(crate) fn inner_map(&self) -> Option<&[u32]> {
+        self.inner.active.then_some(&self.inner.of[..])
+    }
+
+    /// Inner filters so far (the ones at builds included).
+    pub fn inner_filters(&self) -> u64 {
+        self.inner.filters
+    }
+
+    /// Pairs of the cell build's (outer) list; [`pairs`](Self::pairs) are
+    /// the ones in use.
+    pub fn outer_pairs(&self) -> usize {
+        if self.inner.active {
+            self.inner.outer.pairs().len()
+        } else {
+            self.list.pairs().len()
+        }
+    }
+
+    /// True when the inner list must be filtered again before the next
+    /// force evaluation: `2M' + gdot t' (2 R_max + 4M') > s_in`.
+    pub fn needs_inner_filter(&self, shear_rate: f64, dt: f64) -> bool {
+        let (m, t) = (self.inner.path, self.inner.steps as f64 * dt);
+        self.inner.active
+            && 2.0 * m + shear_rate * t * (2.0 * self.r_max + 4.0 * m) > self.inner.skin
+    }
+
+    /// After a build ([`rebuild_packed`](Self::rebuild_packed), or a
+    /// restored list): keep the cell build's list as the outer one and
+    /// filter the inner list from it, when an inner skin below the skin is
+    /// set. `xr` are the particles, `vel` their velocities and `shift` the
+    /// image shift table of the kernels at this step.
+    pub(crate) fn split_inner(
+        &mut self,
+        xr: &[[f64; 4]],
+        vel: &[[f64; 3]],
+        shift: &[[f64; 4]; IMAGE_TABLE],
+        parallel: bool,
+    ) {
+        self.inner.active = false;
+        let Some(s) = self.inner_skin.filter(|&s| s < self.skin) else {
+            return;
+        };
+        // Steps per filter in the last build interval: as observed, or
+        // estimated (the bounds grow about linearly in time) when it had no
+        // inner list; none before the first build (then try it).
+        let per_filter = match self.inner.last_epoch {
+            Some((steps, 0)) => steps as f64 * s / self.skin,
+            Some((steps, filters)) => steps as f64 / filters as f64,
+            None => f64::INFINITY,
+        };
+        if per_filter < INNER_MIN_STEPS {
+            return;
+        }
+        let inner = &mut self.inner;
+        inner.skin = s;
+        {
+            let (a, b) = (self.list.edit(), inner.outer.edit());
+            std::mem::swap(a.pair, b.pair);
+            std::mem::swap(a.code, b.code);
+        }
+        std::mem::swap(&mut self.row_start, &mut inner.outer_row_start);
+        // The "inner list before" is the outer list itself: index k is
+        // outer pair k, with its birth.
+        self.row_start.clear();
+        self.row_start.extend_from_slice(&inner.outer_row_start);
+        inner.of.clear();
+        inner.of.extend(0..inner.outer.pairs().len() as u32);
+        inner.active = true;
+        self.filter_inner(xr, vel, shift, parallel);
+    }
+
+    /// Filter the inner list again from the outer one (module docs), the
+    /// births carried over; resets `M'`. `xr`, `vel` and `shift` as the
+    /// kernels read them (the velocities are not used); with `parallel`
+    /// the rows are filtered in chunks of [`BUILD_CHUNK`] on the rayon pool
+    /// (the same list either way).
+    pub(crate) fn filter_inner(
+        &mut self,
+        xr: &[[f64; 4]],
+        vel: &[[f64; 3]],
+        shift: &[[f64; 4]; IMAGE_TABLE],
+        parallel: bool,
+    ) {
+        use rayon::prelude::*;
+        let inner = &mut self.inner;
+        debug_assert!(inner.active);
+        std::mem::swap(&mut inner.of, &mut inner.old_of);
+        std::mem::swap(&mut self.birth, &mut inner.old_birth);
+        std::mem::swap(&mut self.row_start, &mut inner.old_row_start);
+        let n = xr.len();
+        let n_chunks = n.div_ceil(BUILD_CHUNK);
+        if inner.chunks.len() < n_chunks {
+            inner.chunks.resize_with(n_chunks, FilterOut::default);
+        }
+        let ctx = FilterCtx {
+            input: inner.outer.input((), xr, vel, shift),
+            outer_row_start: &inner.outer_row_start,
+            old_row_start: &inner.old_row_start,
+            old_of: &inner.old_of,
+            old_birth: &inner.old_birth,
+            skin: inner.skin,
+            track: self.track,
+            simd: crate::simd::avx2_available(),
+        };
+        let run = |(c, out): (usize, &mut FilterOut)| {
+            ctx.rows(c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n), out);
+        };
+        let chunks = &mut inner.chunks[..n_chunks];
+        if parallel {
+            chunks.par_iter_mut().enumerate().for_each(run);
+        } else {
+            chunks.iter_mut().enumerate().for_each(run);
+        }
+        // Concatenate the chunks (copies).
+        let list = self.list.edit();
+        list.pair.clear();
+        list.code.clear();
+        inner.of.clear();
+        self.birth.clear();
+        self.row_start.clear();
+        self.row_start.push(0);
+        for out in &inner.chunks[..n_chunks] {
+            list.pair.extend_from_slice(&out.pair);
+            list.code.extend_from_slice(&out.code);
+            inner.of.extend_from_slice(&out.of);
+            self.birth.extend_from_slice(&out.birth);
+            let mut at = *self.row_start.last().expect("row 0");
+            for &k in &out.counts {
+                at += k;
+                self.row_start.push(at);
+            }
+        }
+        drop(list);
+        inner.path = 0.0;
+        inner.steps = 0;
+        inner.filters += 1;
+        inner.epoch_filters += 1;
     }
 
     #[inline]
@@ -438,11 +743,32 @@ impl NeighborList {
     /// births, the build offset, the displacement tracking and the build
     /// count) to a checkpoint payload; everything else is scratch rebuilt at
     /// the next build or geometry fixed by [`new`](Self::new).
+    /// With an inner list the outer list is saved, with the births of its
+    /// pairs (the inner list is filtered again after loading, module docs).
     pub(crate) fn save_state(&self, w: &mut crate::checkpoint::Writer) {
-        w.u32s(self.list.pairs());
-        w.u32_vec(&self.row_start);
-        w.bytes(self.list.codes());
-        w.u64_vec(&self.birth);
+        let inner = &self.inner;
+        if inner.active {
+            let mut birth = vec![
+                NO_CONTACT;
+                if self.track {
+                    inner.outer.pairs().len()
+                } else {
+                    0
+                }
+            ];
+            for (&o, &b) in inner.of.iter().zip(&self.birth) {
+                birth[o as usize] = b;
+            }
+            w.u32s(inner.outer.pairs());
+            w.u32_vec(&inner.outer_row_start);
+            w.bytes(inner.outer.codes());
+            w.u64_vec(&birth);
+        } else {
+            w.u32s(self.list.pairs());
+            w.u32_vec(&self.row_start);
+            w.bytes(self.list.codes());
+            w.u64_vec(&self.birth);
+        }
         w.f64(self.build_offset);
         w.f64s(&self.disp);
         w.f64(self.max_disp);
@@ -494,6 +820,8 @@ impl NeighborList {
         drop(list);
         self.row_start = row_start;
         self.birth = birth;
+        // The cell build's list: `split_inner` follows.
+        self.inner.active = false;
         self.build_offset = r.f64()?;
         let disp = r.f64s::<3>()?;
         ensure(
@@ -732,8 +1060,14 @@ impl NeighborList {
         }
         self.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
         self.max_disp = 0.0;
+        if self.rebuilds > 0 {
+            self.inner.last_epoch = Some((self.steps_since, self.inner.epoch_filters));
+        }
+        self.inner.epoch_filters = 0;
         self.steps_since = 0;
         self.rebuilds += 1;
+        // The cell build's list is in use until `split_inner`.
+        self.inner.active = false;
         ended
     }
 }
@@ -937,5 +1271,88 @@ mod tests {
                 assert_eq!(nl.pairs(), &brute(&le, &sp, &sr, 0.1)[..], "sorted, t {t}");
             }
         }
+    }
+
+    /// The kernels' shift table at the build (`[S_x, S_y, S_z, 0]`).
+    fn shift_table(le: &LeesEdwards) -> [[f64; 4]; IMAGE_TABLE] {
+        let (l, off) = (le.length(), le.offset());
+        let mut t = [[0.0; 4]; IMAGE_TABLE];
+        for (c, s) in t.iter_mut().enumerate().take(IMAGE_CODES) {
+            let ic = ImageCode::unpack(c as u8);
+            let (k, m, n) = (ic.k as f64, ic.m as f64, ic.n as f64);
+            *s = [k * off + m * l[0], k * l[1], n * l[2], 0.0];
+        }
+        t
+    }
+
+    #[test]
+    fn the_inner_filter_keeps_the_pairs_within_its_skin_and_every_contact() {
+        let mut state = 777u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (side, n) = (6.0, 300);
+        let mut le = LeesEdwards::new([side; 3], 1.0).unwrap();
+        le.set_time(1.3);
+        let pos: Vec<[f64; 3]> = (0..n)
+            .map(|_| [rnd() * side, rnd() * side, rnd() * side])
+            .collect();
+        let rad: Vec<f64> = (0..n).map(|_| 0.45 + 0.1 * rnd()).collect();
+        let mut xr: Vec<[f64; 4]> = pos
+            .iter()
+            .zip(&rad)
+            .map(|(p, r)| [p[0], p[1], p[2], *r])
+            .collect();
+        let vel = vec![[0.0; 3]; n];
+        let shift = shift_table(&le);
+        let outer = brute(&le, &pos, &rad, 0.3);
+        let mut filtered = Vec::new();
+        for parallel in [false, true] {
+            let mut nl = NeighborList::new(n, 0.55, 0.3, &le, true).unwrap();
+            nl.rebuild(&le, &pos, &rad, 0);
+            nl.set_inner_skin(Some(0.05));
+            nl.split_inner(&xr, &vel, &shift, parallel);
+            assert!(nl.inner_active());
+            assert_eq!(nl.outer_pairs(), outer.len());
+            assert_eq!(nl.pairs(), &brute(&le, &pos, &rad, 0.05)[..]);
+            assert!(nl.pairs().len() < outer.len());
+            // Two pairs of the inner list, one flagged as touching; both
+            // then beyond the inner reach (their grains shrunk): only the
+            // flagged one stays, with its birth.
+            let (a, b) = (nl.pairs()[0], *nl.pairs().last().unwrap());
+            nl.birth[0] = 7;
+            for k in [a[0], a[1], b[0], b[1]] {
+                xr[k as usize][3] = 0.01;
+            }
+            nl.filter_inner(&xr, &vel, &shift, parallel);
+            for k in [a[0], a[1], b[0], b[1]] {
+                xr[k as usize][3] = rad[k as usize];
+            }
+            assert_eq!(nl.pairs()[0], a);
+            assert_eq!(nl.births()[0], 7);
+            assert!(!nl.pairs().contains(&b));
+            assert!(nl.births()[1..].iter().all(|&t| t == NO_CONTACT));
+            // The rows index the filtered pairs, and their outer indices
+            // name the same pairs.
+            let rows = &nl.row_start;
+            assert!(
+                (0..n).all(|i| nl.pairs()[rows[i] as usize..rows[i + 1] as usize]
+                    .iter()
+                    .all(|p| p[0] as usize == i))
+            );
+            let of = nl.inner_map().unwrap();
+            assert!(of
+                .iter()
+                .zip(nl.pairs())
+                .all(|(&o, p)| outer[o as usize] == *p));
+            filtered.push(nl.pairs().to_vec());
+        }
+        assert_eq!(
+            filtered[0], filtered[1],
+            "serial and parallel filters differ"
+        );
     }
 }

@@ -371,7 +371,7 @@ pub fn random_packing(
                 }
             }
         }
-        let mut max_d = 0.0f64;
+        let (mut max_d, mut max_step) = (0.0f64, 0.0f64);
         for i in 0..n {
             let mut dx = [dt * vel[i][0], dt * vel[i][1], dt * vel[i][2]];
             let len = (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]).sqrt();
@@ -379,6 +379,7 @@ pub fn random_packing(
                 let s = max_move / len;
                 dx.iter_mut().for_each(|c| *c *= s);
             }
+            max_step = max_step.max(len.min(max_move));
             let mut dummy = [0.0; 3];
             for k in 0..3 {
                 pos[i][k] += dx[k];
@@ -388,7 +389,7 @@ pub fn random_packing(
             let d = nl.disp[i];
             max_d = max_d.max((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
         }
-        nl.record_step(max_d);
+        nl.record_step(max_d, max_step);
         if nl.needs_rebuild(0.0, 0.0) {
             nl.rebuild(&le, &pos, &rad, 0);
         }

@@ -39,10 +39,31 @@ pub(crate) fn reach_hits<L>(
     if simd {
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`);
         // the range is inside `pair` and no longer than `hits` (above).
-        return unsafe { reach_hits_avx2(input, range, hits) };
+        return unsafe { reach_hits_avx2::<L, false>(input, range, 0.0, hits) };
     }
     let _ = simd;
-    reach_hits_scalar(input, range, 0, hits)
+    reach_hits_scalar::<L, false>(input, range, 0.0, 0, hits)
+}
+
+/// [`reach_hits`] with the reach widened by `pad` (m): the pairs with
+/// `|r_ij| < R_i + R_j + pad` (the inner list's filter,
+/// [`crate::neighbor`]).
+#[inline]
+pub(crate) fn reach_hits_padded<L>(
+    simd: bool,
+    input: &PairInput<'_, L>,
+    range: std::ops::Range<usize>,
+    pad: f64,
+    hits: &mut [u32; PAIR_BLOCK],
+) -> usize {
+    assert!(range.start <= range.end && range.end <= input.pair.len() && range.len() <= PAIR_BLOCK);
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: as in `reach_hits`.
+        return unsafe { reach_hits_avx2::<L, true>(input, range, pad, hits) };
+    }
+    let _ = simd;
+    reach_hits_scalar::<L, true>(input, range, pad, 0, hits)
 }
 
 /// Whether the AVX2 paths may be used on this CPU (AVX2 and POPCNT, which
@@ -59,11 +80,13 @@ pub(crate) fn avx2_available() -> bool {
 }
 
 /// Scalar pass 1 over `range`, appending to `hits` from `n_hits`
-/// (branch-free compaction); returns the new count.
+/// (branch-free compaction); returns the new count. With `PAD` the reach
+/// is `R_i + R_j + pad`.
 #[inline(always)]
-fn reach_hits_scalar<L>(
+fn reach_hits_scalar<L, const PAD: bool>(
     input: &PairInput<'_, L>,
     range: std::ops::Range<usize>,
+    pad: f64,
     mut n_hits: usize,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
@@ -75,7 +98,7 @@ fn reach_hits_scalar<L>(
         let s = &shift[input.code[q] as usize & (IMAGE_TABLE - 1)];
         let d = [a[0] - b[0] - s[0], a[1] - b[1] - s[1], a[2] - b[2] - s[2]];
         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        let reach = a[3] + b[3];
+        let reach = if PAD { a[3] + b[3] + pad } else { a[3] + b[3] };
         let hit = r2 < reach * reach;
         hits[n_hits & (PAIR_BLOCK - 1)] = q as u32;
         n_hits += hit as usize;
@@ -163,13 +186,16 @@ const COMPACT: [[u32; 4]; 16] = {
 /// four pairs transposed into `d0, d1, d2, reach` vectors; the indices of
 /// the pairs within reach stored four at a time ([`COMPACT`]).
 ///
+/// With `PAD` the reach is `R_i + R_j + pad`.
+///
 /// # Safety
 /// AVX2 and POPCNT; `range` is inside `input.pair` and at most `PAIR_BLOCK` long.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt")]
-unsafe fn reach_hits_avx2<L>(
+unsafe fn reach_hits_avx2<L, const PAD: bool>(
     input: &PairInput<'_, L>,
     range: std::ops::Range<usize>,
+    pad: f64,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
     use std::arch::x86_64::*;
@@ -183,6 +209,11 @@ unsafe fn reach_hits_avx2<L>(
         // `PairInput::new`).
         let v = |k: usize| unsafe { pair_row(xr, shift, p4[k], c4[k]) };
         let [d0, d1, d2, reach] = transpose(v(0), v(1), v(2), v(3));
+        let reach = if PAD {
+            _mm256_add_pd(reach, _mm256_set1_pd(pad))
+        } else {
+            reach
+        };
         let r2 = _mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
             _mm256_mul_pd(d2, d2),
@@ -200,7 +231,7 @@ unsafe fn reach_hits_avx2<L>(
         n_hits += m.count_ones() as usize;
         q += 4;
     }
-    reach_hits_scalar(input, q..range.end, n_hits, hits)
+    reach_hits_scalar::<L, PAD>(input, q..range.end, pad, n_hits, hits)
 }
 
 /// What the pair kernel reads: the law, the particles and a chunk's listed
@@ -812,10 +843,12 @@ pub(crate) struct KickDrift {
 /// `a = F / m`, `v = (v + a dt/2) + a dt/2`,
 /// then `force` and `prev` set to +0.0 (for the next pair pass),
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
-/// largest `|D|^2` (the same bits) and a finiteness check: the sum of
+/// largest `|D|^2` (the same bits), a finiteness check (the sum of
 /// every drifted coordinate and velocity (and radius), in lanes, of which
-/// only the finiteness is used; or None without AVX2 (the caller
-/// then runs its scalar loop). Checked against the scalar pass to the bit
+/// only the finiteness is used) and a bound on the squared peculiar speeds
+/// `|v - u x̂|^2`: the sum over components of the largest square of each
+/// (the same bits); or None without AVX2 (the caller then runs its scalar
+/// loop). Checked against the scalar pass to the bit
 /// by the engine's unit test
 /// `the_four_wide_particle_pass_gives_the_scalar_bits`.
 #[allow(clippy::too_many_arguments)]
@@ -829,7 +862,7 @@ pub(crate) fn gather_kick_drift(
     acc: &mut [[f64; 3]],
     xr: &mut [[f64; 4]],
     disp: &mut [[f64; 3]],
-) -> Option<(f64, f64)> {
+) -> Option<(f64, f64, f64)> {
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
@@ -860,7 +893,7 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     acc: &mut [[f64; 3]],
     xr: &mut [[f64; 4]],
     disp: &mut [[f64; 3]],
-) -> (f64, f64) {
+) -> (f64, f64, f64) {
     use std::arch::x86_64::*;
     // `[x, y, z, 0]` from a `[f64; 3]` and back.
     #[inline(always)]
@@ -895,6 +928,7 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     // Largest squared displacement (lane 0); sum of every drifted
     // coordinate and velocity, per lane (only its finiteness is used).
     let (mut max2, mut check) = (_mm_setzero_pd(), _mm256_setzero_pd());
+    let mut speed2 = _mm256_setzero_pd();
     for p in 0..len {
         let f = if PREV {
             _mm256_add_pd(load3(&force[p]), load3(&prev[p]))
@@ -928,10 +962,16 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
         let d01 = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
         let d2 = _mm_add_sd(d01, _mm256_extractf128_pd::<1>(dd));
         max2 = _mm_max_sd(d2, max2);
+        // Per component (lane 3 of `peculiar` is 0 - 0).
+        speed2 = _mm256_max_pd(_mm256_mul_pd(peculiar, peculiar), speed2);
         check = _mm256_add_pd(check, _mm256_add_pd(r, v));
     }
-    let c = lanes(check);
-    (_mm_cvtsd_f64(max2), (c[0] + c[1]) + (c[2] + c[3]))
+    let (c, v) = (lanes(check), lanes(speed2));
+    (
+        _mm_cvtsd_f64(max2),
+        (c[0] + c[1]) + (c[2] + c[3]),
+        (v[0] + v[1]) + v[2],
+    )
 }
 
 #[cfg(test)]

@@ -19,9 +19,11 @@ use crate::checkpoint::{ensure, Reader, Writer};
 
 /// The spec as checkpoints identify it: its `Debug` text, which prints every
 /// field (floats to the shortest round-trip form, so equal text means equal
-/// bits).
+/// bits), except `inner_skin`: it changes no result (neighbour module docs,
+/// "Inner list"), so a run may resume with another one, and checkpoints
+/// from before the field existed keep their fingerprint.
 fn fingerprint(spec: &SimulationSpec) -> String {
-    format!("{spec:?}")
+    format!("{spec:?}").replacen(&format!(", inner_skin: {:?}", spec.inner_skin), "", 1)
 }
 
 /// The first field where two spec fingerprints differ, for the message.
@@ -223,7 +225,18 @@ impl Simulation {
         nl.save_state(&mut w);
         // The last step's pair forces: read only by `contacts()` before the
         // next step, saved so that it answers the same after a resume.
-        w.f64s(f_pair);
+        // Aligned with the saved (outer) list: zero for the pairs outside the
+        // inner list (out of reach).
+        match nl.inner_map() {
+            Some(of) => {
+                let mut full = vec![[0.0; 3]; nl.outer_pairs()];
+                for (&o, f) in of.iter().zip(f_pair) {
+                    full[o as usize] = *f;
+                }
+                w.f64s(&full);
+            }
+            None => w.f64s(f_pair),
+        }
         let ContactAccumulator {
             steps,
             contacts,
@@ -331,6 +344,7 @@ impl Simulation {
         let mut nl = NeighborList::new(n, r_max, skin, &domain, spec.track_contact_durations)
             .map_err(|_| Error::BadCheckpoint("the neighbour skin does not fit the box".into()))?;
         nl.load_state(&mut r)?;
+        nl.set_inner_skin(spec.inner_skin.map(|s| s * run.mean_diameter));
         let f_pair = r.f64s::<3>()?;
         ensure(
             f_pair.len() == nl.pairs().len(),
@@ -399,6 +413,12 @@ impl Simulation {
             threads,
         };
         sim.update_shifts();
+        // The inner list from the restored (outer) one, and the stored pair
+        // forces carried over to it.
+        sim.nl.split_inner(&sim.xr, &sim.vel, &sim.shift, false);
+        if let Some(of) = sim.nl.inner_map() {
+            sim.f_pair = of.iter().map(|&o| sim.f_pair[o as usize]).collect();
+        }
         Ok(sim)
     }
 }
