@@ -51,11 +51,14 @@
 //! The pair loop works in blocks of `PAIR_BLOCK` pairs: a branch-free
 //! within-reach test compacts the pairs that touch (`simd.rs`: AVX2
 //! when the CPU has it, same bits), then the forces of those pairs only.
-//! Pass 2 sums the stress and overlap statistics of a call in four lanes
-//! (the k-th pair within reach into lane `k % 4`, added `(l0 + l1) + (l2 + l3)`
-//! at the end; `simd::PairSums`), with and without AVX2, so the measured
-//! virial is the same bits on every CPU and thread count; it differs from a
-//! single running sum by round-off only.
+//! Pass 2 sums the stress and overlap statistics of a chunk of
+//! [`PARTICLE_CHUNK`] rows in four lanes (the k-th pair within reach of the
+//! chunk into lane `k % 4`, added `(l0 + l1) + (l2 + l3)` at the end;
+//! `simd::PairSums`; pass 2 takes whole quads until the chunk's last pair
+//! block), with and without AVX2, so the measured virial is the same bits on
+//! every CPU and thread count, and with or without the inner list
+//! ([`crate::neighbor`], "Inner list"); it differs from a single running sum
+//! by round-off only.
 //!
 //! # Spatial sorting
 //! At every neighbour-list build the working arrays (positions, velocities,

@@ -172,14 +172,12 @@ struct Inner {
 /// round 9).
 pub const INNER_MIN_STEPS: f64 = 8.0;
 
-/// One chunk of rows of the inner filter: the kept outer pairs (index,
-/// birth, pair, code) and the pairs per row.
+/// One chunk of rows of the inner filter: the kept outer pairs (index and
+/// birth) and the pairs per row.
 #[derive(Debug, Clone, Default)]
 struct FilterOut {
     of: Vec<u32>,
     birth: Vec<u64>,
-    pair: Vec<[u32; 2]>,
-    code: Vec<u8>,
     counts: Vec<u32>,
 }
 
@@ -250,15 +248,11 @@ impl FilterCtx<'_> {
             }
             start = end;
         }
-        let (pairs, codes) = self.input.pairs();
-        out.pair.clear();
-        out.pair.extend(out.of.iter().map(|&o| pairs[o as usize]));
-        out.code.clear();
-        out.code.extend(out.of.iter().map(|&o| codes[o as usize]));
+        let (pairs, _) = self.input.pairs();
         out.counts.clear();
         out.counts.resize(rows.len(), 0);
-        for p in &out.pair {
-            out.counts[p[0] as usize - rows.start] += 1;
+        for &o in &out.of {
+            out.counts[pairs[o as usize][0] as usize - rows.start] += 1;
         }
     }
 }
@@ -555,6 +549,7 @@ impl NeighborList {
             chunks.iter_mut().enumerate().for_each(run);
         }
         // Concatenate the chunks (copies).
+        let (pairs, codes) = (inner.outer.pairs(), inner.outer.codes());
         let list = self.list.edit();
         list.pair.clear();
         list.code.clear();
@@ -563,8 +558,8 @@ impl NeighborList {
         self.row_start.clear();
         self.row_start.push(0);
         for out in &inner.chunks[..n_chunks] {
-            list.pair.extend_from_slice(&out.pair);
-            list.code.extend_from_slice(&out.code);
+            list.pair.extend(out.of.iter().map(|&o| pairs[o as usize]));
+            list.code.extend(out.of.iter().map(|&o| codes[o as usize]));
             inner.of.extend_from_slice(&out.of);
             self.birth.extend_from_slice(&out.birth);
             let mut at = *self.row_start.last().expect("row 0");

@@ -423,8 +423,10 @@ pub(crate) trait PairSink {
 }
 
 /// Sums of pass 2 over the pairs within reach, kept in four lanes: the
-/// k-th pair of a call to [`pair_forces`] goes to lane `k % 4`, with and
-/// without AVX2 (so the same bits), and [`PairSums::total`] adds the lanes
+/// k-th pair of a call to [`pair_forces`] goes to lane `k % 4` (the engine
+/// hands over whole quads until a chunk's last call, so this is the k-th
+/// pair of the chunk), with and without AVX2 (so the same bits), and
+/// [`PairSums::total`] adds the lanes
 /// in a fixed order. "Touching" is every pair within reach, or with
 /// `CLAMP` those with a positive law force.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
