@@ -34,15 +34,7 @@ pub(crate) fn reach_hits<L>(
     range: std::ops::Range<usize>,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
-    assert!(range.start <= range.end && range.end <= input.pair.len() && range.len() <= PAIR_BLOCK);
-    #[cfg(target_arch = "x86_64")]
-    if simd {
-        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`);
-        // the range is inside `pair` and no longer than `hits` (above).
-        return unsafe { reach_hits_avx2::<L, false>(input, range, 0.0, hits) };
-    }
-    let _ = simd;
-    reach_hits_scalar::<L, false>(input, range, 0.0, 0, hits)
+    reach_hits_with::<L, false>(simd, input, range, 0.0, hits)
 }
 
 /// [`reach_hits`] with the reach widened by `pad` (m): the pairs with
@@ -56,14 +48,28 @@ pub(crate) fn reach_hits_padded<L>(
     pad: f64,
     hits: &mut [u32; PAIR_BLOCK],
 ) -> usize {
+    reach_hits_with::<L, true>(simd, input, range, pad, hits)
+}
+
+/// The checked dispatch of both: AVX2 or scalar, with `PAD` the reach
+/// widened by `pad`.
+#[inline(always)]
+fn reach_hits_with<L, const PAD: bool>(
+    simd: bool,
+    input: &PairInput<'_, L>,
+    range: std::ops::Range<usize>,
+    pad: f64,
+    hits: &mut [u32; PAIR_BLOCK],
+) -> usize {
     assert!(range.start <= range.end && range.end <= input.pair.len() && range.len() <= PAIR_BLOCK);
     #[cfg(target_arch = "x86_64")]
     if simd {
-        // SAFETY: as in `reach_hits`.
-        return unsafe { reach_hits_avx2::<L, true>(input, range, pad, hits) };
+        // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`);
+        // the range is inside `pair` and no longer than `hits` (above).
+        return unsafe { reach_hits_avx2::<L, PAD>(input, range, pad, hits) };
     }
     let _ = simd;
-    reach_hits_scalar::<L, true>(input, range, pad, 0, hits)
+    reach_hits_scalar::<L, PAD>(input, range, pad, 0, hits)
 }
 
 /// Whether the AVX2 paths may be used on this CPU (AVX2 and POPCNT, which
