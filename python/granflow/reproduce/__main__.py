@@ -20,10 +20,14 @@ def main(argv=None) -> int:
     pap.add_argument("--cost-note", default="", help="a sentence on the sweep's wall time, added after the cost")
     dts = sub.add_parser("dt", help="bulk speed against error of the time step")
     dts.add_argument("--out", default="docs", help="output folder (default: docs)")
+    dts.add_argument("--jobs", type=int, default=1, help="runs at a time, separate processes (default: 1)")
+    dts.add_argument("--data", help="rewrite the page from the runs saved in this dt-study.json (no runs)")
     rl = sub.add_parser("run-length", help="savings of run.target_relative_error, replayed on a sweep's series")
     rl.add_argument("--sweep", required=True, help="output folder of granflow sweep (with results.json and cases/)")
     rl.add_argument("--out", default="docs", help="output folder (default: docs)")
     args = parser.parse_args(argv)
+    if args.what == "dt" and args.jobs < 1:
+        parser.error(f"--jobs must be a whole number >= 1, got {args.jobs}")
     if args.what == "collisions":
         from . import collisions
 
@@ -43,7 +47,7 @@ def main(argv=None) -> int:
     elif args.what == "dt":
         from . import dt_study
 
-        dt_study.write_all(args.out)
+        dt_study.write_all(args.out, args.jobs, args.data)
     elif args.what == "run-length":
         from . import run_length
 

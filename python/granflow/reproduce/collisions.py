@@ -247,8 +247,20 @@ def speed_vs_error() -> dict:
     return out
 
 
+def _cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (Linux), else the architecture."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return f"{line.split(':', 1)[1].strip()} ({platform.machine()})"
+    except OSError:
+        pass
+    return platform.machine()
+
+
 def _machine() -> str:
-    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, granflow {granflow.__version__}"
+    return f"{_cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, granflow {granflow.__version__}"
 
 
 def write_all(out: str) -> None:

@@ -8,6 +8,7 @@ Run: ``python -m granflow.reproduce dt --out docs``.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -52,15 +53,46 @@ def run_point(phi: float, s: float, strain: float, n: int) -> dict:
     return out
 
 
-def study() -> dict:
-    data = {}
-    for label, phi, s, strain in CASES:
-        for n in FRACTIONS:
-            try:
-                data[(label, n)] = run_point(phi, s, strain, n)
-            except Exception as e:  # a blow-up at coarse dt is a result too
-                data[(label, n)] = {"error": str(e)}
-    return data
+def _run_task(task: tuple) -> tuple:
+    label, phi, s, strain, n = task
+    try:
+        return (label, n), _kept(run_point(phi, s, strain, n))
+    except Exception as e:  # a blow-up at coarse dt is a result too
+        return (label, n), {"error": str(e)}
+
+
+def _kept(summary: dict) -> dict:
+    """The fields of a run's summary that the page uses (also saved as JSON)."""
+    out = {k: {"mean": summary[k]["mean"], "std_err": summary[k]["std_err"]} for k in KEYS}
+    for k in ("steps", "_wall", "particle_steps_per_second"):
+        out[k] = summary[k]
+    return out
+
+
+def study(jobs: int = 1) -> dict:
+    """Every (case, N) run, `jobs` at a time (separate processes)."""
+    tasks = [(label, phi, s, strain, n) for label, phi, s, strain in CASES for n in FRACTIONS]
+    if jobs <= 1:
+        return dict(map(_run_task, tasks))
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return dict(pool.map(_run_task, tasks))
+
+
+def save_data(data: dict, path: str, origin: str) -> None:
+    """The runs' summaries and where they ran, as JSON (`--data` rewrites
+    the page from them)."""
+    rows = [{"case": label, "n": n, **r} for (label, n), r in data.items()]
+    with open(path, "w") as f:
+        json.dump({"origin": origin, "runs": rows}, f, indent=1)
+
+
+def load_data(path: str) -> tuple:
+    """(data, origin) as written by `save_data`."""
+    with open(path) as f:
+        saved = json.load(f)
+    return {(r.pop("case"), r.pop("n")): r for r in saved["runs"]}, saved["origin"]
 
 
 def resolved_changes(data: dict) -> list[str]:
@@ -155,24 +187,142 @@ def recommendation(data: dict) -> Optional[int]:
     return None
 
 
+# A first-order fit is rejected when its chi-square has a p-value below
+# this (12 fits: about 0.1 rejected by chance when the model holds).
+MODEL_P_MIN = 0.01
+
+
+def chi2_sf(x: float, dof: int) -> float:
+    """P(chi-square with `dof` degrees of freedom > x), for integer dof >= 1:
+    Q(1) = erfc(sqrt(x/2)), Q(2) = exp(-x/2), and
+    Q(k+2) = Q(k) + (x/2)^(k/2) exp(-x/2) / Gamma(k/2 + 1)."""
+    if x <= 0:
+        return 1.0
+    k = 2 - dof % 2
+    q = math.erfc(math.sqrt(x / 2)) if k == 1 else math.exp(-x / 2)
+    while k < dof:
+        q += math.exp((k / 2) * math.log(x / 2) - x / 2 - math.lgamma(k / 2 + 1))
+        k += 2
+    return min(q, 1.0)
+
+
+def fit_first_order(points: list) -> dict:
+    """Weighted least squares of `y = a + b / N` over `points` = [(N, y,
+    sigma_y)]: `a` is the dt -> 0 limit, `b / (a N)` the relative error at
+    dt = t_c/N (velocity Verlet with a velocity-dependent force is first
+    order in dt; the binary restitution error is about 4/N,
+    docs/collision-speed-vs-error.md). The covariance is scaled by
+    chi^2/dof when that exceeds 1 (Birge ratio); `p` is the chi-square
+    p-value of the fit (dof = len(points) - 2)."""
+    w = [1 / e**2 for _, _, e in points]
+    x = [1 / n for n, _, _ in points]
+    y = [v for _, v, _ in points]
+    S, Sx, Sy = sum(w), sum(wi * xi for wi, xi in zip(w, x)), sum(wi * yi for wi, yi in zip(w, y))
+    Sxx = sum(wi * xi * xi for wi, xi in zip(w, x))
+    Sxy = sum(wi * xi * yi for wi, xi, yi in zip(w, x, y))
+    D = S * Sxx - Sx * Sx
+    a, b = (Sxx * Sy - Sx * Sxy) / D, (S * Sxy - Sx * Sy) / D
+    chi2 = sum(wi * (yi - a - b * xi) ** 2 for wi, xi, yi in zip(w, x, y))
+    dof = len(points) - 2
+    scale = max(1.0, chi2 / dof)
+    return {
+        "a": a,
+        "b": b,
+        "var_a": Sxx / D * scale,
+        "var_b": S / D * scale,
+        "cov_ab": -Sx / D * scale,
+        "chi2": chi2,
+        "dof": dof,
+        "p": chi2_sf(chi2, dof),
+    }
+
+
+def fit_error(f: dict, n: int) -> tuple:
+    """The fitted relative error `e = b / (a N)` at dt = t_c/N and its
+    standard error (first-order propagation of the fit covariance)."""
+    a, b = f["a"], f["b"]
+    e = b / (a * n)
+    de_db, de_da = 1 / (a * n), -b / (a * a * n)
+    var = de_db**2 * f["var_b"] + de_da**2 * f["var_a"] + 2 * de_db * de_da * f["cov_ab"]
+    return e, math.sqrt(max(var, 0.0))
+
+
+def fits(data: dict) -> dict:
+    """Per (case, key), the first-order fit over every N of the case, or
+    None when a run failed or has no error estimate."""
+    out = {}
+    for label, *_ in CASES:
+        runs = [data[(label, n)] for n in FRACTIONS]
+        for k in KEYS:
+            if any("error" in r or not r[k]["std_err"] > 0 for r in runs):
+                out[(label, k)] = None
+                continue
+            pts = [(n, r[k]["mean"], r[k]["std_err"]) for n, r in zip(FRACTIONS, runs)]
+            out[(label, k)] = fit_first_order(pts)
+    return out
+
+
+def fit_verdicts(data: dict) -> dict:
+    """Per (case, N), from the first-order fits: "within" when every fitted
+    error |e| + 2 sigma_e is below TOLERANCE, "outside" when some |e| -
+    2 sigma_e exceeds it, "undecided" otherwise; "model rejected" for
+    every N of a case whose fit of some quantity has p < MODEL_P_MIN, and
+    "failed" when a run failed."""
+    f = fits(data)
+    out = {}
+    for label, *_ in CASES:
+        fs = [f[(label, k)] for k in KEYS]
+        for n in FRACTIONS:
+            if any(x is None for x in fs):
+                out[(label, n)] = "failed"
+            elif any(x["p"] < MODEL_P_MIN for x in fs):
+                out[(label, n)] = "model rejected"
+            else:
+                hi, lo = 0.0, 0.0
+                for x in fs:
+                    e, se = fit_error(x, n)
+                    hi, lo = max(hi, abs(e) + 2 * se), max(lo, abs(e) - 2 * se)
+                out[(label, n)] = "outside" if lo > TOLERANCE else "within" if hi < TOLERANCE else "undecided"
+    return out
+
+
+def fit_recommendation(data: dict) -> Optional[int]:
+    """The cheapest N whose fitted error is shown within TOLERANCE in
+    every case, or None."""
+    v = fit_verdicts(data)
+    for n in FRACTIONS:
+        if all(v[(label, n)] == "within" for label, *_ in CASES):
+            return n
+    return None
+
+
 def _threads() -> str:
     """The engine's thread count as set for this run (rayon's default is one per core)."""
     n = os.environ.get("RAYON_NUM_THREADS")
     return f"RAYON_NUM_THREADS={n}" if n else "one thread per core"
 
 
-def write_all(out: str) -> None:
-    data = study()
+def write_all(out: str, jobs: int = 1, data_path: Optional[str] = None) -> None:
+    """Run the study (`jobs` runs at a time) or, with `data_path`, read the
+    runs of an earlier one; write dt-study.md and dt-study.json to `out`."""
+    if data_path:
+        data, origin = load_data(data_path)
+    else:
+        data = study(jobs)
+        origin = f"on {_machine()}, {_threads()}, {jobs} run{'s' if jobs > 1 else ''} at a time"
+    save_data(data, os.path.join(out, "dt-study.json"), origin)
     resolved = resolved_changes(data)
     band = resolution(data)
     L = [
         "# Bulk speed against error of the time step",
         "",
-        f"Generated by `python -m granflow.reproduce dt --out docs` on {_machine()}, {_threads()}.",
+        f"Generated by `python -m granflow.reproduce dt --out docs` {origin}; the runs' "
+        "summaries are in `dt-study.json` (`--data docs/dt-study.json` rewrites this page "
+        "from them without running).",
         "",
-        "The paper's scene (box 10 D, linear law K = 1e4 N/m, C = 0.52, S = 0.01) at "
-        "dt = t_c/N, t_c the linear binary contact time of the mean pair. Each row is a "
-        "separate run from the same initial packing; the change against N = 200 is "
+        "The paper's scene (box 10 D, linear law K = 1e4 N/m, C = 0.52, S as given per "
+        "case) at dt = t_c/N, t_c the linear binary contact time of the mean pair. Each row "
+        "is a separate run from the same initial packing; the change against N = 200 is "
         "compared with the statistical error of the difference (2 sigma of the two "
         "block-averaging errors combined): a change inside that band is not "
         "resolved by these run lengths.",
@@ -216,7 +366,7 @@ def write_all(out: str) -> None:
     v = verdicts(data)
     n_rec = recommendation(data)
     L += [
-        f"## Recommendation at {TOLERANCE:.0%}",
+        f"## Against N = 200, run by run ({TOLERANCE:.0%})",
         "",
         f"Per case and dt: **within** when every change against N = 200 stays below "
         f"{TOLERANCE:.0%} even widened by its 2-sigma band (shown by the data), **outside** "
@@ -228,27 +378,78 @@ def write_all(out: str) -> None:
     ]
     for label, *_ in CASES:
         L.append(f"| {label} | " + " | ".join(v[(label, n)] for n in FRACTIONS[:-1]) + " |")
-    L += [""]
-    if n_rec is not None:
+    L += [
+        "",
+        "Shown within 1 % this way: " + shown_within(v) + "; the cheapest N within in "
+        "every case: " + (f"N = {n_rec}." if n_rec is not None else "none."),
+        "",
+    ]
+    f = fits(data)
+    fv = fit_verdicts(data)
+    n_fit = fit_recommendation(data)
+    L += [
+        "## The error itself: a first-order fit over every N",
+        "",
+        "Each quantity of a case, fitted over all five runs by weighted least squares as "
+        "`y = a + b / N` (`a` the dt -> 0 limit; velocity Verlet with a velocity-dependent "
+        "force is first order in dt), gives the error at each N as `b / (a N)` with a "
+        "standard error from the fit's covariance (scaled by chi^2/dof when above 1). Five "
+        "independent runs resolve the slope far better than one difference of two runs. "
+        f"The model is checked by the fit's chi-square (3 degrees of freedom): a case whose "
+        f"fit of some quantity has p < {MODEL_P_MIN} is marked **model rejected**. The "
+        "fitted errors rest on the model: with 3 degrees of freedom the check catches a gross "
+        "departure (a jump of several standard errors at one N), not a small curvature in "
+        "1/N; the binary collisions follow the same first order (restitution error about "
+        "4/N over N = 10-200, docs/collision-speed-vs-error.md).",
+        "",
+        "| case | quantity | a (dt -> 0) | error at N = "
+        + ", ".join(map(str, FRACTIONS))
+        + " (± 1 sigma) | chi^2 (p) |",
+        "|---|---|---|---|---|",
+    ]
+    for label, *_ in CASES:
+        for k in KEYS:
+            x = f[(label, k)]
+            if x is None:
+                L.append(f"| {label} | {k} | a run failed | | |")
+                continue
+            errs = ", ".join(
+                "{:+.2%} ± {:.2%}".format(*fit_error(x, n)) for n in FRACTIONS
+            )
+            L.append(f"| {label} | {k} | {x['a']:.4g} | {errs} | {x['chi2']:.2f} ({x['p']:.2f}) |")
+    L += [
+        "",
+        f"Verdicts at {TOLERANCE:.0%} from the fit (within: |e| + 2 sigma below it for every "
+        "quantity; outside: |e| - 2 sigma above it for one):",
+        "",
+        "| case | " + " | ".join(f"N = {n}" for n in FRACTIONS) + " |",
+        "|---|" + "---|" * len(FRACTIONS),
+    ]
+    for label, *_ in CASES:
+        L.append(f"| {label} | " + " | ".join(fv[(label, n)] for n in FRACTIONS) + " |")
+    L += ["", f"## Recommendation at {TOLERANCE:.0%}", ""]
+    if n_fit is not None:
         L += [
-            f"**Recommended: dt = t_c/{n_rec}** (`run.dt = {{ contact_time_fraction = {n_rec} }}`), "
-            f"within {TOLERANCE:.0%} of t_c/200 in every case, at {n_rec / 50:.2f} times the cost "
-            "of the paper's t_c/50.",
+            f"**Recommended: dt = t_c/{n_fit}** (`run.dt = {{ contact_time_fraction = {n_fit} }}`): "
+            f"the cheapest dt whose fitted error is shown below {TOLERANCE:.0%} in all four "
+            f"cases, at {n_fit / 50:.2f} times the cost of the paper's t_c/50"
+            + (" (the default)" if n_fit == 50 else "")
+            + ". Cheaper per case where the fit shows it: "
+            + "; ".join(
+                f"{label}: t_c/{min(n for n in FRACTIONS if fv[(label, n)] == 'within')}"
+                for label, *_ in CASES
+                if any(fv[(label, n)] == "within" for n in FRACTIONS)
+            )
+            + ".",
             "",
         ]
     else:
-        outside = sorted({n for (label, n), x in v.items() if x == "outside"})
         L += [
-            f"**No dt cheaper than the finest is shown within {TOLERANCE:.0%} in every case, so "
-            "no cheaper dt is recommended in general and the paper's t_c/50 stays the default.** "
-            + (
-                "Shown outside 1 %: N = " + ", ".join(map(str, outside)) + " (in the cases marked). "
-                if outside
-                else ""
-            )
-            + "Shown within 1 %: "
-            + shown_within(v)
-            + ". A case-specific dt can be chosen with `run.dt = { contact_time_fraction = N }`.",
+            f"**No dt is shown within {TOLERANCE:.0%} in every case by the fit"
+            + (f" (the run-by-run comparison: t_c/{n_rec})" if n_rec is not None else "")
+            + ", so no dt is recommended in general and the paper's t_c/50 stays the "
+            "default.** A case-specific dt can be chosen with "
+            "`run.dt = { contact_time_fraction = N }`.",
             "",
         ]
     L += [
