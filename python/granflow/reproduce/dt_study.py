@@ -434,7 +434,7 @@ def write_all(out: str, jobs: int = 1, data_path: Optional[str] = None) -> None:
             f"the cheapest dt whose fitted error is shown below {TOLERANCE:.0%} in all four "
             f"cases, at {n_fit / 50:.2f} times the cost of the paper's t_c/50"
             + (" (the default)" if n_fit == 50 else "")
-            + ". Cheaper per case where the fit shows it: "
+            + ". The cheapest dt shown within per case: "
             + "; ".join(
                 f"{label}: t_c/{min(n for n in FRACTIONS if fv[(label, n)] == 'within')}"
                 for label, *_ in CASES
