@@ -132,6 +132,23 @@ def resolution(data: dict) -> float:
     return bands[len(bands) // 2] if bands else float("nan")
 
 
+def _verdict(changes: list) -> str:
+    """From (|relative change|, 2-sigma band) of every quantity: "outside"
+    when some change exceeds TOLERANCE even narrowed by its band, "within"
+    when every one stays below it even widened, else "undecided"."""
+    lo = max(d - band for d, band in changes)
+    hi = max(d + band for d, band in changes)
+    return "outside" if lo > TOLERANCE else "within" if hi < TOLERANCE else "undecided"
+
+
+def _cheapest_within(v: dict, ns: list) -> Optional[int]:
+    """The first N of `ns` whose verdict in `v` is "within" in every case, or None."""
+    for n in ns:
+        if all(v[(label, n)] == "within" for label, *_ in CASES):
+            return n
+    return None
+
+
 def verdicts(data: dict) -> dict:
     """Per (case, N < 200): "within" when every change against N = 200 is
     below TOLERANCE even widened by its 2-sigma band, "outside" when some
@@ -144,12 +161,15 @@ def verdicts(data: dict) -> dict:
             if "error" in ref or "error" in r:
                 out[(label, n)] = "failed"
                 continue
-            hi, lo = 0.0, 0.0
-            for k in KEYS:
-                d = abs(r[k]["mean"] - ref[k]["mean"]) / abs(ref[k]["mean"])
-                band = 2 * math.hypot(r[k]["std_err"], ref[k]["std_err"]) / abs(ref[k]["mean"])
-                hi, lo = max(hi, d + band), max(lo, d - band)
-            out[(label, n)] = "outside" if lo > TOLERANCE else "within" if hi < TOLERANCE else "undecided"
+            out[(label, n)] = _verdict(
+                [
+                    (
+                        abs(r[k]["mean"] - ref[k]["mean"]) / abs(ref[k]["mean"]),
+                        2 * math.hypot(r[k]["std_err"], ref[k]["std_err"]) / abs(ref[k]["mean"]),
+                    )
+                    for k in KEYS
+                ]
+            )
     return out
 
 
@@ -180,11 +200,7 @@ def chance_note(data: dict) -> str:
 
 def recommendation(data: dict) -> Optional[int]:
     """The cheapest N shown "within" in every case, or None."""
-    v = verdicts(data)
-    for n in FRACTIONS[:-1]:
-        if all(v[(label, n)] == "within" for label, *_ in CASES):
-            return n
-    return None
+    return _cheapest_within(verdicts(data), FRACTIONS[:-1])
 
 
 # A first-order fit is rejected when its chi-square has a p-value below
@@ -278,22 +294,15 @@ def fit_verdicts(data: dict) -> dict:
             elif any(x["p"] < MODEL_P_MIN for x in fs):
                 out[(label, n)] = "model rejected"
             else:
-                hi, lo = 0.0, 0.0
-                for x in fs:
-                    e, se = fit_error(x, n)
-                    hi, lo = max(hi, abs(e) + 2 * se), max(lo, abs(e) - 2 * se)
-                out[(label, n)] = "outside" if lo > TOLERANCE else "within" if hi < TOLERANCE else "undecided"
+                errs = [fit_error(x, n) for x in fs]
+                out[(label, n)] = _verdict([(abs(e), 2 * se) for e, se in errs])
     return out
 
 
 def fit_recommendation(data: dict) -> Optional[int]:
     """The cheapest N whose fitted error is shown within TOLERANCE in
     every case, or None."""
-    v = fit_verdicts(data)
-    for n in FRACTIONS:
-        if all(v[(label, n)] == "within" for label, *_ in CASES):
-            return n
-    return None
+    return _cheapest_within(fit_verdicts(data), FRACTIONS)
 
 
 def _threads() -> str:
@@ -364,7 +373,7 @@ def write_all(out: str, jobs: int = 1, data_path: Optional[str] = None) -> None:
         "",
     ]
     v = verdicts(data)
-    n_rec = recommendation(data)
+    n_rec = _cheapest_within(v, FRACTIONS[:-1])
     L += [
         f"## Against N = 200, run by run ({TOLERANCE:.0%})",
         "",
@@ -380,13 +389,13 @@ def write_all(out: str, jobs: int = 1, data_path: Optional[str] = None) -> None:
         L.append(f"| {label} | " + " | ".join(v[(label, n)] for n in FRACTIONS[:-1]) + " |")
     L += [
         "",
-        "Shown within 1 % this way: " + shown_within(v) + "; the cheapest N within in "
+        f"Shown within {TOLERANCE:.0%} this way: " + shown_within(v) + "; the cheapest N within in "
         "every case: " + (f"N = {n_rec}." if n_rec is not None else "none."),
         "",
     ]
     f = fits(data)
     fv = fit_verdicts(data)
-    n_fit = fit_recommendation(data)
+    n_fit = _cheapest_within(fv, FRACTIONS)
     L += [
         "## The error itself: a first-order fit over every N",
         "",
