@@ -773,8 +773,13 @@ impl NeighborList {
 
     /// Read back what [`save_state`](Self::save_state) wrote into a list made
     /// by [`new`](Self::new) for the same `n` particles, checking every
-    /// length and index.
-    pub(crate) fn load_state(&mut self, r: &mut crate::checkpoint::Reader<'_>) -> Result<()> {
+    /// length and index, and that no contact began after `step` (the
+    /// checkpoint's current step: a duration is `step - birth`).
+    pub(crate) fn load_state(
+        &mut self,
+        r: &mut crate::checkpoint::Reader<'_>,
+        step: u64,
+    ) -> Result<()> {
         use crate::checkpoint::ensure;
         let n = self.disp.len();
         let pair = r.u32s::<2>()?;
@@ -809,6 +814,10 @@ impl NeighborList {
         ensure(
             birth.len() == if self.track { np } else { 0 },
             "the contact births do not match the pairs",
+        )?;
+        ensure(
+            birth.iter().all(|&b| b == NO_CONTACT || b <= step),
+            "a contact begins after the current step",
         )?;
         let list = self.list.edit();
         (*list.pair, *list.code) = (pair, code);

@@ -343,7 +343,7 @@ impl Simulation {
         )?;
         let mut nl = NeighborList::new(n, r_max, skin, &domain, spec.track_contact_durations)
             .map_err(|_| Error::BadCheckpoint("the neighbour skin does not fit the box".into()))?;
-        nl.load_state(&mut r)?;
+        nl.load_state(&mut r, step)?;
         nl.set_inner_skin(spec.inner_skin.map(|s| s * run.mean_diameter));
         let f_pair = r.f64s::<3>()?;
         ensure(
