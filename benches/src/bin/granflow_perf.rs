@@ -7,7 +7,7 @@
 //!               [--fraction 50] [--skin auto | 0.2] [--inner-skin 0.05 | off] [--track] [--seed 1]
 //!               [--avg-from-strain X] [--export-lammps FILE] [--repeat 1]
 //!               [--max-overlap 0.5] [--mono] [--export-final FILE]
-//!               [--parallel-min 20000] [--force-block 4096]
+//!               [--parallel-min 20000] [--force-block 4096] [--aspect 1]
 //! granflow-perf --alternate 1,2 [--ns 1e3,1e4,1e5] [--force-blocks 2048,4096]
 //!               [--rounds 5] [--particle-steps 5e7 | --steps N] [scene options as above]
 //! ```
@@ -26,6 +26,10 @@
 //! force block size (the same packing; each size sums the forces in its
 //! own fixed order, so the sizes differ in round-off only); with `--state
 //! FILE` each size has its checkpoint `FILE.bB`.
+//! `--aspect F` stretches the box along x (the flow direction and the
+//! slowest index of the cell order) to F times y and z at the same volume:
+//! the same particles with fewer cells per x-layer, so the pair loop's
+//! second particles lie nearer in memory (docs/performance.md, round 11).
 //! `--force-block N` sets `force_block_particles` (particles per force
 //! block, a multiple of 128; engine docs, "Parallel determinism").
 //! `--state FILE` starts from the checkpoint FILE when it exists (written
@@ -88,6 +92,8 @@ struct Args {
     parallel_min: Option<usize>,
     force_block: Option<usize>,
     force_blocks: Vec<usize>,
+    /// `--aspect`: box length in x over y (= z), same volume.
+    aspect: f64,
     /// `--alternate`: thread counts to alternate (empty: the plain mode).
     alternate: Vec<usize>,
     /// `--ns`: particle counts of the alternated scenes.
@@ -133,6 +139,7 @@ fn parse() -> std::result::Result<Args, String> {
         parallel_min: None,
         force_block: None,
         force_blocks: Vec::new(),
+        aspect: 1.0,
         alternate: Vec::new(),
         ns: Vec::new(),
         rounds: 5,
@@ -181,6 +188,12 @@ fn parse() -> std::result::Result<Args, String> {
             "--ns" => a.ns = list(&k, &v)?,
             "--force-blocks" => {
                 a.force_blocks = list(&k, &v)?.into_iter().map(|b| b as usize).collect();
+            }
+            "--aspect" => {
+                a.aspect = num(&v)?;
+                if !(a.aspect.is_finite() && a.aspect > 0.0) {
+                    return Err(format!("{k}: {v:?}: a positive length ratio"));
+                }
             }
             "--rounds" => a.rounds = (num(&v)? as usize).max(1),
             "--particle-steps" => a.particle_steps = Some(num(&v)?),
@@ -270,6 +283,13 @@ fn law_of(a: &Args) -> Result<granflow_core::contact::Law> {
 fn spec_of(a: &Args, side: f64) -> Result<granflow_core::engine::SimulationSpec> {
     let law = law_of(a)?;
     let mut spec = granflow_benches::scene(law, a.phi, a.s, side);
+    if a.aspect != 1.0 {
+        // The same volume, x (the flow, the slowest cell index) `aspect`
+        // times y and z.
+        let [lx, ly, lz] = spec.box_size;
+        let f = a.aspect.cbrt();
+        spec.box_size = [lx * f * f, ly / f, lz / f];
+    }
     spec.dt = TimeStep::LinearContactFraction {
         fraction: a.fraction,
         restitution: None,

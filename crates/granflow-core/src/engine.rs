@@ -841,6 +841,20 @@ struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, co
 impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: bool> simd::PairSink
     for Scatter<'_, TRACK, CLAMP, BLOCKED, STORE>
 {
+    /// With several force blocks (N above a block, where the arrays
+    /// outgrow the caches).
+    const PREFETCH: bool = BLOCKED;
+
+    #[inline(always)]
+    fn prefetch(&self, [_, j]: [u32; 2]) {
+        // (Out of this block's slice for a halo pair: a hint only.)
+        simd::prefetch(
+            self.force
+                .as_ptr()
+                .wrapping_add((j as usize).wrapping_sub(self.base)),
+        );
+    }
+
     #[inline(always)]
     fn apply(&mut self, q: usize, [i, j]: [u32; 2], frc: [f64; 4]) {
         let (i, j) = (i as usize, j as usize);

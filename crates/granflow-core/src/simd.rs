@@ -424,8 +424,34 @@ fn largest_index(k: &[u32]) -> u32 {
 /// `apply` must be `#[inline(always)]` so that it is compiled into the
 /// AVX2 loop.
 pub(crate) trait PairSink {
+    /// Whether the AVX2 loop calls [`PairSink::prefetch`] (a constant, so
+    /// a sink without it costs nothing).
+    const PREFETCH: bool = false;
     /// Pair `q` (`pair[q] = [i, j]`) with `frc` of [`pair_forces`].
     fn apply(&mut self, q: usize, ij: [u32; 2], frc: [f64; 4]);
+    /// Pair `ij` is [`PREFETCH_HITS`] hits ahead: hint the lines
+    /// [`PairSink::apply`] will write (no effect on any result).
+    fn prefetch(&self, _ij: [u32; 2]) {}
+}
+
+/// How many pairs within reach ahead pass 2 asks for the second particle's
+/// velocity and force lines, with a sink that wants it
+/// ([`PairSink::PREFETCH`]): four quads, about 100 ns at 1e5 grains on
+/// the round-11 machine (docs/performance.md).
+pub(crate) const PREFETCH_HITS: usize = 16;
+
+/// A hint to bring the cache line holding `p` into L1: reads nothing and
+/// never faults, for any address (so callers may form it with
+/// `wrapping_add`).
+#[inline(always)]
+pub(crate) fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: PREFETCHT0 (SSE, part of x86-64) accesses no memory.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast())
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// Sums of pass 2 over the pairs within reach, kept in four lanes: the
@@ -632,7 +658,18 @@ unsafe fn pair_forces_avx2<L: NormalLaw, S: PairSink, const CLAMP: bool>(
     let mut contacts = 0u64;
     let quads = hits.chunks_exact(4);
     let tail = quads.remainder();
-    for h4 in quads {
+    for (n4, h4) in quads.enumerate() {
+        if S::PREFETCH {
+            // At large N the second particle's lines of a pair come from
+            // memory (a layer of cells ahead of the row).
+            let ahead = 4 * n4 + PREFETCH_HITS;
+            for &h in hits.get(ahead..ahead + 4).unwrap_or(&[]) {
+                // SAFETY: every hit is below `pair.len()` (the caller).
+                let ij = unsafe { *input.pair.get_unchecked(h as usize) };
+                prefetch(input.vel.as_ptr().wrapping_add(ij[1] as usize));
+                sink.prefetch(ij);
+            }
+        }
         let q4 = [
             h4[0] as usize,
             h4[1] as usize,
