@@ -11,5 +11,7 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets -q -- -D warnings
 echo "== cargo test (release: the physics tests simulate)"
 cargo test --workspace --release
+echo "== checkpoint damage tests in a debug build (integer overflow checked)"
+cargo test -q -p granflow-core --test checkpoint
 echo "== pytest"
 python -m pytest -q tests/python
