@@ -17,8 +17,8 @@
 //! is exact per lane (no fused multiply-add).
 //!
 //! The only `unsafe` code of the crate: the AVX2 functions (called only
-//! after run-time detection) and their 32-byte loads from whole `[f64; 4]`
-//! references.
+//! after run-time detection), their 32-byte loads from whole `[f64; 4]`
+//! references, and [`prefetch`] (a cache hint, which reads nothing).
 #![allow(unsafe_code)]
 
 use crate::contact::NormalLaw;
@@ -436,8 +436,8 @@ pub(crate) trait PairSink {
 
 /// How many pairs within reach ahead pass 2 asks for the second particle's
 /// velocity and force lines, with a sink that wants it
-/// ([`PairSink::PREFETCH`]): four quads, about 100 ns at 1e5 grains on
-/// the round-11 machine (docs/performance.md).
+/// ([`PairSink::PREFETCH`]): four quads (8, 16 and 32 measured alike at
+/// 1e5 grains; docs/performance.md, round 11).
 pub(crate) const PREFETCH_HITS: usize = 16;
 
 /// A hint to bring the cache line holding `p` into L1: reads nothing and
