@@ -1574,9 +1574,9 @@ impl Simulation {
     /// in memory at any N), carrying the contact birth steps over to the
     /// new numbering. Deterministic (serial counting sort).
     fn sort_by_cell(&mut self, parallel: bool) {
-        let order = self.nl.cell_order(&self.xr);
-        if order.iter().enumerate().all(|(k, &o)| k == o as usize) {
-            self.nl.cells_follow_renumbering();
+        let order = self.nl.cell_order(&self.xr, parallel);
+        if crate::neighbor::is_identity(order, parallel) {
+            self.nl.cells_follow_renumbering(parallel);
             return;
         }
         fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], parallel: bool) {
@@ -1594,12 +1594,8 @@ impl Simulation {
         gather(&mut self.mass, &order, parallel);
         gather(&mut self.inv_mass, &order, parallel);
         gather(&mut self.perm, &order, parallel);
-        self.nl.cells_follow_renumbering();
-        let mut new_of_old = vec![0u32; order.len()];
-        for (k, &o) in order.iter().enumerate() {
-            new_of_old[o as usize] = k as u32;
-        }
-        self.nl.renumber(&new_of_old);
+        self.nl.cells_follow_renumbering(parallel);
+        self.nl.renumber(&order);
     }
 
     /// The image shift table at the current step (see [`ImageCode`]): the

@@ -181,6 +181,59 @@ struct FilterOut {
     counts: Vec<u32>,
 }
 
+/// One chunk's share of the inner list being concatenated: its filter
+/// output, the index of its first pair and the slices it fills.
+struct FilterCopy<'a> {
+    out: &'a FilterOut,
+    first: u32,
+    pair: &'a mut [[u32; 2]],
+    code: &'a mut [u8],
+    of: &'a mut [u32],
+    birth: &'a mut [u64],
+    /// `row_start[i + 1]` for the chunk's rows `i`.
+    starts: &'a mut [u32],
+}
+
+/// The cell `[c_x, c_y, c_z]` of position `p` (inside the box) in a grid of
+/// `ncell` cells of sides `cell_w` (a point on the upper face stays in the
+/// last cell).
+#[inline]
+fn cell_index(cell_w: [f64; 3], ncell: [usize; 3], p: &[f64; 4]) -> [usize; 3] {
+    let mut c = [0usize; 3];
+    for k in 0..3 {
+        let v = (p[k] / cell_w[k]).floor();
+        c[k] = if v > 0.0 {
+            (v as usize).min(ncell[k] - 1)
+        } else {
+            0
+        };
+    }
+    c
+}
+
+/// The flat index of cell `c` (x slowest, z fastest: the cell order).
+#[inline]
+fn flat_cell(ncell: [usize; 3], c: [usize; 3]) -> usize {
+    (c[0] * ncell[1] + c[1]) * ncell[2] + c[2]
+}
+
+/// Whether `order[k] == k` for every `k` (with `parallel` on the rayon pool).
+pub(crate) fn is_identity(order: &[u32], parallel: bool) -> bool {
+    use rayon::prelude::*;
+    if parallel {
+        order.par_iter().enumerate().all(|(k, &o)| k == o as usize)
+    } else {
+        order.iter().enumerate().all(|(k, &o)| k == o as usize)
+    }
+}
+
+/// Split the first `len` elements off `s` (which keeps the rest).
+fn take_front<'a, T>(s: &mut &'a mut [T], len: usize) -> &'a mut [T] {
+    let (front, rest) = std::mem::take(s).split_at_mut(len);
+    *s = rest;
+    front
+}
+
 /// What the inner filter reads (module docs, "Inner list").
 struct FilterCtx<'a> {
     /// The outer list against the particles.
@@ -490,11 +543,7 @@ impl NeighborList {
         }
         let inner = &mut self.inner;
         inner.skin = s;
-        {
-            let (a, b) = (self.list.edit(), inner.outer.edit());
-            std::mem::swap(a.pair, b.pair);
-            std::mem::swap(a.code, b.code);
-        }
+        std::mem::swap(&mut self.list, &mut inner.outer);
         std::mem::swap(&mut self.row_start, &mut inner.outer_row_start);
         // The "inner list before" is the outer list itself: index k is
         // outer pair k, with its birth.
@@ -548,25 +597,55 @@ impl NeighborList {
         } else {
             chunks.iter_mut().enumerate().for_each(run);
         }
-        // Concatenate the chunks (copies).
+        // Concatenate the chunks, each at its offset (copies; in parallel
+        // with `parallel`).
+        let outs = &inner.chunks[..n_chunks];
         let (pairs, codes) = (inner.outer.pairs(), inner.outer.codes());
-        let list = self.list.edit();
-        list.pair.clear();
-        list.code.clear();
-        inner.of.clear();
-        self.birth.clear();
-        self.row_start.clear();
-        self.row_start.push(0);
-        for out in &inner.chunks[..n_chunks] {
-            list.pair.extend(out.of.iter().map(|&o| pairs[o as usize]));
-            list.code.extend(out.of.iter().map(|&o| codes[o as usize]));
-            inner.of.extend_from_slice(&out.of);
-            self.birth.extend_from_slice(&out.birth);
-            let mut at = *self.row_start.last().expect("row 0");
-            for &k in &out.counts {
-                at += k;
-                self.row_start.push(at);
+        let total = outs.iter().map(|o| o.of.len()).sum();
+        let list = self.list.edit_on(parallel);
+        list.pair.resize(total, [0, 0]);
+        list.code.resize(total, 0);
+        inner.of.resize(total, 0);
+        self.birth
+            .resize(outs.iter().map(|o| o.birth.len()).sum(), 0);
+        self.row_start.resize(n + 1, 0);
+        self.row_start[0] = 0;
+        let mut parts = Vec::with_capacity(n_chunks);
+        {
+            let (mut pair, mut code, mut of) =
+                (&mut list.pair[..], &mut list.code[..], &mut inner.of[..]);
+            let (mut birth, mut starts) = (&mut self.birth[..], &mut self.row_start[1..]);
+            let mut first = 0u32;
+            for out in outs {
+                let k = out.of.len();
+                parts.push(FilterCopy {
+                    out,
+                    first,
+                    pair: take_front(&mut pair, k),
+                    code: take_front(&mut code, k),
+                    of: take_front(&mut of, k),
+                    birth: take_front(&mut birth, out.birth.len()),
+                    starts: take_front(&mut starts, out.counts.len()),
+                });
+                first += k as u32;
             }
+        }
+        let copy = |c: FilterCopy<'_>| {
+            for ((p, q), &o) in c.pair.iter_mut().zip(c.code.iter_mut()).zip(&c.out.of) {
+                (*p, *q) = (pairs[o as usize], codes[o as usize]);
+            }
+            c.of.copy_from_slice(&c.out.of);
+            c.birth.copy_from_slice(&c.out.birth);
+            let mut at = c.first;
+            for (s, &k) in c.starts.iter_mut().zip(&c.out.counts) {
+                at += k;
+                *s = at;
+            }
+        };
+        if parallel {
+            parts.into_par_iter().for_each(copy);
+        } else {
+            parts.into_iter().for_each(copy);
         }
         drop(list);
         inner.path = 0.0;
@@ -576,22 +655,8 @@ impl NeighborList {
     }
 
     #[inline]
-    fn cell_index(&self, p: &[f64; 3]) -> [usize; 3] {
-        let mut c = [0usize; 3];
-        for k in 0..3 {
-            let v = (p[k] / self.cell_w[k]).floor();
-            c[k] = if v > 0.0 {
-                (v as usize).min(self.ncell[k] - 1)
-            } else {
-                0
-            };
-        }
-        c
-    }
-
-    #[inline]
     fn flat(&self, cx: usize, cy: usize, cz: usize) -> usize {
-        (cx * self.ncell[1] + cy) * self.ncell[2] + cz
+        flat_cell(self.ncell, [cx, cy, cz])
     }
 
     /// The deduplicated `(cell, image code)` entries that may hold
@@ -659,13 +724,23 @@ impl NeighborList {
     /// renumbers its particles in this order at every build (spatial
     /// sorting), after which [`rebuild_packed`](Self::rebuild_packed) finds
     /// the identity order and skips half of the candidates for free.
-    pub(crate) fn cell_order(&mut self, xr: &[[f64; 4]]) -> &[u32] {
+    /// With `parallel` the cells of the particles are found on the rayon
+    /// pool (the same order).
+    pub(crate) fn cell_order(&mut self, xr: &[[f64; 4]], parallel: bool) -> &[u32] {
+        use rayon::prelude::*;
+        let (w, nc) = (self.cell_w, self.ncell);
+        let cell = |(c, p): (&mut u32, &[f64; 4])| {
+            *c = flat_cell(nc, cell_index(w, nc, p)) as u32;
+        };
+        self.cell_of.resize(xr.len(), 0);
+        if parallel {
+            self.cell_of.par_iter_mut().zip(xr).for_each(cell);
+        } else {
+            self.cell_of.iter_mut().zip(xr).for_each(cell);
+        }
         self.cell_start.iter_mut().for_each(|c| *c = 0);
-        for (i, p) in xr.iter().enumerate() {
-            let c = self.cell_index(&[p[0], p[1], p[2]]);
-            let f = self.flat(c[0], c[1], c[2]);
-            self.cell_of[i] = f as u32;
-            self.cell_start[f + 1] += 1;
+        for &f in &self.cell_of {
+            self.cell_start[f as usize + 1] += 1;
         }
         for k in 1..self.cell_start.len() {
             self.cell_start[k] += self.cell_start[k - 1];
@@ -687,23 +762,41 @@ impl NeighborList {
     /// [`cell_order`](Self::cell_order) (spatial sorting): the cells of the
     /// particles are known without a new sort, as `cell_of` permuted and
     /// `cell_sorted` the identity.
-    pub(crate) fn cells_follow_renumbering(&mut self) {
+    pub(crate) fn cells_follow_renumbering(&mut self, parallel: bool) {
+        use rayon::prelude::*;
         let old = std::mem::take(&mut self.cell_of);
-        self.cell_of = self.cell_sorted.iter().map(|&o| old[o as usize]).collect();
-        self.cell_sorted
-            .iter_mut()
-            .enumerate()
-            .for_each(|(k, c)| *c = k as u32);
+        if parallel {
+            self.cell_of = self
+                .cell_sorted
+                .par_iter()
+                .map(|&o| old[o as usize])
+                .collect();
+            self.cell_sorted
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(k, c)| *c = k as u32);
+        } else {
+            self.cell_of = self.cell_sorted.iter().map(|&o| old[o as usize]).collect();
+            self.cell_sorted
+                .iter_mut()
+                .enumerate()
+                .for_each(|(k, c)| *c = k as u32);
+        }
         self.cells_current = true;
     }
 
-    /// Renumber the particles of the current list (`new_of_old[i]` is the new
-    /// index of particle `i`) so that the next build carries the contact
+    /// Renumber the particles of the current list (`order[k]` is the old
+    /// index of new particle `k`) so that the next build carries the contact
     /// birth steps over to the same physical pairs. Only touching pairs are
-    /// kept (the list is rebuilt right after).
-    pub(crate) fn renumber(&mut self, new_of_old: &[u32]) {
-        if !self.track || self.row_start.len() != new_of_old.len() + 1 {
+    /// kept (the list is rebuilt right after); without contact tracking
+    /// there is nothing to carry.
+    pub(crate) fn renumber(&mut self, order: &[u32]) {
+        if !self.track || self.row_start.len() != order.len() + 1 {
             return;
+        }
+        let mut new_of_old = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            new_of_old[o as usize] = k as u32;
         }
         let mut kept: Vec<([u32; 2], u64)> = self
             .list
@@ -872,11 +965,16 @@ impl NeighborList {
         let n = xr.len();
         // Linked cells by counting sort (unless known from the renumbering).
         if !std::mem::take(&mut self.cells_current) {
-            self.cell_order(xr);
+            self.cell_order(xr, parallel);
         }
         self.sorted_xr.clear();
-        self.sorted_xr
-            .extend(self.cell_sorted.iter().map(|&i| xr[i as usize]));
+        if parallel {
+            self.sorted_xr
+                .par_extend(self.cell_sorted.par_iter().map(|&i| xr[i as usize]));
+        } else {
+            self.sorted_xr
+                .extend(self.cell_sorted.iter().map(|&i| xr[i as usize]));
+        }
         // Padding read (and masked) by the four-wide candidate scan.
         self.sorted_xr.extend([[f64::NAN; 4]; 3]);
 
@@ -927,11 +1025,7 @@ impl NeighborList {
             self.stencil_shift = shift;
         }
         self.build_offset = domain.offset();
-        let sorted = self
-            .cell_sorted
-            .iter()
-            .enumerate()
-            .all(|(k, &i)| k == i as usize);
+        let sorted = is_identity(&self.cell_sorted, parallel);
         let l = domain.length();
         let off = domain.offset();
         let mut shifts = [[0.0f64; 3]; IMAGE_CODES];
@@ -983,7 +1077,7 @@ impl NeighborList {
             offset.push(offset.last().unwrap() + r.len());
         }
         let total = offset[n_chunks];
-        let list = self.list.edit();
+        let list = self.list.edit_on(parallel);
         list.pair.resize(total, [0, 0]);
         list.code.resize(total, 0);
         self.row_start.resize(n + 1, 0);
@@ -1013,11 +1107,8 @@ impl NeighborList {
             for c in 0..n_chunks {
                 let len = offset[c + 1] - offset[c];
                 let rows = BUILD_CHUNK.min(n - c * BUILD_CHUNK);
-                let (p, pt) = std::mem::take(&mut pr).split_at_mut(len);
-                let (q, qt) = std::mem::take(&mut cr).split_at_mut(len);
-                let (r, rt) = std::mem::take(&mut sr).split_at_mut(rows);
-                (pr, cr, sr) = (pt, qt, rt);
-                parts.push((c, p, q, r));
+                let (p, q) = (take_front(&mut pr, len), take_front(&mut cr, len));
+                parts.push((c, p, q, take_front(&mut sr, rows)));
             }
         }
         if parallel {
@@ -1062,7 +1153,11 @@ impl NeighborList {
                 }
             }
         }
-        self.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
+        if parallel {
+            self.disp.par_iter_mut().for_each(|d| *d = [0.0; 3]);
+        } else {
+            self.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
+        }
         self.max_disp = 0.0;
         if self.rebuilds > 0 {
             self.inner.last_epoch = Some((self.steps_since, self.inner.epoch_filters));
@@ -1263,7 +1358,7 @@ mod tests {
                     .zip(&rad)
                     .map(|(p, r)| [p[0], p[1], p[2], *r])
                     .collect();
-                let order = nl.cell_order(&xr).to_vec();
+                let order = nl.cell_order(&xr, false).to_vec();
                 let sp: Vec<[f64; 3]> = order.iter().map(|&i| pos[i as usize]).collect();
                 let sr: Vec<f64> = order.iter().map(|&i| rad[i as usize]).collect();
                 nl.rebuild(&le, &sp, &sr, 0);

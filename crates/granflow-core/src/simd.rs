@@ -268,7 +268,7 @@ impl<'a, L> PairInput<'a, L> {
         pair: &'a [[u32; 2]],
         code: &'a [u8],
     ) -> Self {
-        Self::checked(law, xr, vel, shift, pair, code, index_bound(pair))
+        Self::checked(law, xr, vel, shift, pair, code, index_bound(pair, false))
     }
 
     /// Panics unless `bound` (one more than the largest index of `pair`,
@@ -347,20 +347,31 @@ pub(crate) struct PairListEdit<'a> {
     pub(crate) pair: &'a mut Vec<[u32; 2]>,
     pub(crate) code: &'a mut Vec<u8>,
     bound: &'a mut u32,
+    parallel: bool,
 }
 
 impl Drop for PairListEdit<'_> {
     fn drop(&mut self) {
-        *self.bound = index_bound(self.pair);
+        *self.bound = index_bound(self.pair, self.parallel);
     }
 }
 
 /// One more than the largest particle index of `pair`, 0 when empty. An
 /// index of `u32::MAX` makes it wrap to 0 with pairs present, which
-/// [`PairInput`]'s check refuses as outside the particles.
-fn index_bound(pair: &[[u32; 2]]) -> u32 {
+/// [`PairInput`]'s check refuses as outside the particles. With
+/// `parallel`, in chunks on the rayon pool (a maximum: the same value).
+fn index_bound(pair: &[[u32; 2]], parallel: bool) -> u32 {
+    use rayon::prelude::*;
+    /// Pairs per chunk of the parallel maximum (256 KiB).
+    const CHUNK: usize = 1 << 15;
     if pair.is_empty() {
         0
+    } else if parallel {
+        let m = pair
+            .par_chunks(CHUNK)
+            .map(|c| largest_index(c.as_flattened()))
+            .max();
+        m.unwrap_or(0).wrapping_add(1)
     } else {
         largest_index(pair.as_flattened()).wrapping_add(1)
     }
@@ -379,10 +390,17 @@ impl PairList {
 
     /// Change the pairs and codes; the bound follows when the guard drops.
     pub(crate) fn edit(&mut self) -> PairListEdit<'_> {
+        self.edit_on(false)
+    }
+
+    /// [`edit`](Self::edit), the bound recomputed on the rayon pool with
+    /// `parallel` (a large list: one read of the whole list).
+    pub(crate) fn edit_on(&mut self, parallel: bool) -> PairListEdit<'_> {
         PairListEdit {
             pair: &mut self.pair,
             code: &mut self.code,
             bound: &mut self.bound,
+            parallel,
         }
     }
 
@@ -1285,6 +1303,49 @@ mod tests {
         let (xr, vel) = parts(5);
         let input = list.input((), &xr, &vel, &shift);
         assert_eq!(input.part(0..1).pair, &[[0, 4]]);
+    }
+
+    /// The bound recomputed on the rayon pool (chunks of 2^15 pairs, two
+    /// threads) is the serial one: the largest index in any chunk, the
+    /// first, a middle or the last, and `u32::MAX` wrapping to 0.
+    #[test]
+    fn the_parallel_index_bound_is_the_serial_one() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let n = 3 * (1 << 15) + 17;
+        let base: Vec<[u32; 2]> = (0..n as u32).map(|k| [k % 1000, k % 1000 + 1]).collect();
+        for (at, top) in [
+            (0, 5000),
+            (40_000, 70_000),
+            (n - 1, 123_456),
+            (70_000, u32::MAX),
+        ] {
+            let mut pair = base.clone();
+            pair[at] = [3, top];
+            let serial = index_bound(&pair, false);
+            assert_eq!(serial, top.wrapping_add(1), "pair {at}");
+            assert_eq!(
+                pool.install(|| index_bound(&pair, true)),
+                serial,
+                "pair {at}"
+            );
+        }
+        assert_eq!(index_bound(&[], true), 0);
+        let mut list = PairList::default();
+        {
+            let e = list.edit_on(true);
+            e.pair.extend_from_slice(&base);
+            e.code.resize(n, 0);
+        }
+        let (xr, vel) = (vec![[0.0; 4]; 1001], vec![[0.0; 3]; 1001]);
+        let shift = [[0.0; 4]; IMAGE_TABLE];
+        let _ = list.input((), &xr, &vel, &shift);
+        let short = std::panic::catch_unwind(|| {
+            let _ = list.input((), &xr[..1000], &vel[..1000], &shift);
+        });
+        assert!(short.is_err(), "index 1000 with 1000 particles");
     }
 
     /// Runs of every length from 0 to 9 (and padding past the last): the
