@@ -1572,7 +1572,8 @@ impl Simulation {
     /// Spatial sorting: renumber the working particles in the neighbour
     /// list's cell order (contiguous cells, so a row's neighbours are near
     /// in memory at any N), carrying the contact birth steps over to the
-    /// new numbering. Deterministic (serial counting sort).
+    /// new numbering. Deterministic (a stable counting sort; with
+    /// `parallel` the cells are found on the pool).
     fn sort_by_cell(&mut self, parallel: bool) {
         let order = self.nl.cell_order(&self.xr, parallel);
         if crate::neighbor::is_identity(order, parallel) {
