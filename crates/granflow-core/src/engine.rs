@@ -69,7 +69,8 @@
 //! velocities, accelerations, contacts, errors naming particles) is in the
 //! original order, and contact birth steps are renumbered with their pairs
 //! ([`NeighborList`](crate::neighbor::NeighborList) `renumber`). The order is
-//! a serial counting sort, the same for any number of threads.
+//! a stable counting sort (the cells found on the pool, the counts and the
+//! placement serial), the same for any number of threads.
 //!
 //! # Adaptive skin
 //! The skin trades listed pairs (each tested every step) against builds.
