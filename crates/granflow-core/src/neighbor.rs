@@ -654,11 +654,6 @@ impl NeighborList {
         inner.epoch_filters += 1;
     }
 
-    #[inline]
-    fn flat(&self, cx: usize, cy: usize, cz: usize) -> usize {
-        flat_cell(self.ncell, [cx, cy, cz])
-    }
-
     /// The deduplicated `(cell, image code)` entries that may hold
     /// neighbours of cell `c` (module docs): the image code of an entry is
     /// the box shift that brings that cell next to `c`.
@@ -698,7 +693,8 @@ impl NeighborList {
                         n: z.div_euclid(nz) as i8,
                     }
                     .pack();
-                    keys[n] = ((self.flat(mx, layer as usize, mz) as u64) << 8) | code as u64;
+                    let f = flat_cell(self.ncell, [mx, layer as usize, mz]);
+                    keys[n] = ((f as u64) << 8) | code as u64;
                     n += 1;
                 }
             }
