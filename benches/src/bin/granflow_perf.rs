@@ -20,7 +20,13 @@
 //! Prints one JSON object per run, then one `"summary"` object per scene
 //! and thread count: the median particle-steps/s, the median over rounds
 //! of its ratio to the first thread count (same scene) and of its cost per
-//! particle-step to the first scene's (same threads); `same_bits` says
+//! particle-step to the first scene's (same threads), each with a
+//! distribution-free confidence interval of that median from the rounds
+//! (`speedup_interval`, `cost_interval`; the sign-test order statistics of
+//! [`granflow_benches::median_interval`] at >= 95 % where the rounds allow,
+//! the coverage reached in `interval_coverage`: 6 rounds give the range,
+//! 96.9 %): a target is decided only when its interval lies on one side
+//! of it; `same_bits` says
 //! whether every thread count ended in the same state, bit for bit.
 //! `--force-blocks B1,B2,..` makes one scene per entry of `--ns` and per
 //! force block size (the same packing; each size sums the forces in its
@@ -490,6 +496,12 @@ fn alternate(a: &Args) -> Result<()> {
     for k in 0..ns {
         for t in 0..nt {
             let of = |f: &dyn Fn(&Vec<Vec<f64>>) -> f64| median(speed.iter().map(f).collect());
+            let ci = |f: &dyn Fn(&Vec<Vec<f64>>) -> f64| {
+                let v: Vec<f64> = speed.iter().map(f).collect();
+                granflow_benches::median_interval(&v, 0.95)
+            };
+            let (s_lo, s_hi, coverage) = ci(&|r| r[k][t] / r[k][0]);
+            let (c_lo, c_hi, _) = ci(&|r| r[0][t] / r[k][t]);
             let out = serde_json::json!({
                 "summary": true,
                 "n_particles": scenes[k].n_particles(),
@@ -499,6 +511,9 @@ fn alternate(a: &Args) -> Result<()> {
                 "median_particle_steps_per_second": of(&|r| r[k][t]),
                 "median_speedup_over_first_threads": of(&|r| r[k][t] / r[k][0]),
                 "median_cost_over_first_scene": of(&|r| r[0][t] / r[k][t]),
+                "speedup_interval": [s_lo, s_hi],
+                "cost_interval": [c_lo, c_hi],
+                "interval_coverage": coverage,
                 "same_bits": same_bits[k],
             });
             println!("{out}");
