@@ -1582,12 +1582,8 @@ impl Simulation {
             return;
         }
         fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], parallel: bool) {
-            let new: Vec<T> = if parallel {
-                order.par_iter().map(|&o| v[o as usize]).collect()
-            } else {
-                order.iter().map(|&o| v[o as usize]).collect()
-            };
-            *v = new;
+            let old = std::mem::take(v);
+            crate::neighbor::gather_into(v, &old, order, parallel);
         }
         let order = order.to_vec();
         gather(&mut self.xr, &order, parallel);

@@ -227,6 +227,24 @@ pub(crate) fn is_identity(order: &[u32], parallel: bool) -> bool {
     }
 }
 
+/// `dst = [src[order[0]], src[order[1]], ..]` (its old contents dropped,
+/// its capacity kept; with `parallel` on the rayon pool): the gather of a
+/// renumbering, `order[k]` the old index of new element `k`.
+pub(crate) fn gather_into<T: Copy + Send + Sync>(
+    dst: &mut Vec<T>,
+    src: &[T],
+    order: &[u32],
+    parallel: bool,
+) {
+    use rayon::prelude::*;
+    dst.clear();
+    if parallel {
+        dst.par_extend(order.par_iter().map(|&o| src[o as usize]));
+    } else {
+        dst.extend(order.iter().map(|&o| src[o as usize]));
+    }
+}
+
 /// Split the first `len` elements off `s` (which keeps the rest).
 fn take_front<'a, T>(s: &mut &'a mut [T], len: usize) -> &'a mut [T] {
     let (front, rest) = std::mem::take(s).split_at_mut(len);
@@ -761,22 +779,15 @@ impl NeighborList {
     pub(crate) fn cells_follow_renumbering(&mut self, parallel: bool) {
         use rayon::prelude::*;
         let old = std::mem::take(&mut self.cell_of);
+        gather_into(&mut self.cell_of, &old, &self.cell_sorted, parallel);
+        let identity = |(k, c): (usize, &mut u32)| *c = k as u32;
         if parallel {
-            self.cell_of = self
-                .cell_sorted
-                .par_iter()
-                .map(|&o| old[o as usize])
-                .collect();
             self.cell_sorted
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(k, c)| *c = k as u32);
+                .for_each(identity);
         } else {
-            self.cell_of = self.cell_sorted.iter().map(|&o| old[o as usize]).collect();
-            self.cell_sorted
-                .iter_mut()
-                .enumerate()
-                .for_each(|(k, c)| *c = k as u32);
+            self.cell_sorted.iter_mut().enumerate().for_each(identity);
         }
         self.cells_current = true;
     }
@@ -963,14 +974,7 @@ impl NeighborList {
         if !std::mem::take(&mut self.cells_current) {
             self.cell_order(xr, parallel);
         }
-        self.sorted_xr.clear();
-        if parallel {
-            self.sorted_xr
-                .par_extend(self.cell_sorted.par_iter().map(|&i| xr[i as usize]));
-        } else {
-            self.sorted_xr
-                .extend(self.cell_sorted.iter().map(|&i| xr[i as usize]));
-        }
+        gather_into(&mut self.sorted_xr, xr, &self.cell_sorted, parallel);
         // Padding read (and masked) by the four-wide candidate scan.
         self.sorted_xr.extend([[f64::NAN; 4]; 3]);
 
