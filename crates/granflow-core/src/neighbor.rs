@@ -212,9 +212,18 @@ fn cell_index(cell_w: [f64; 3], ncell: [usize; 3], p: &[f64; 4]) -> [usize; 3] {
 }
 
 /// The flat index of cell `c` (x slowest, z fastest: the cell order).
+/// [`cell_of_flat`] is its inverse; the particles are sorted by this index
+/// and the build relies only on these two functions for the order.
 #[inline]
 fn flat_cell(ncell: [usize; 3], c: [usize; 3]) -> usize {
     (c[0] * ncell[1] + c[1]) * ncell[2] + c[2]
+}
+
+/// The cell `[c_x, c_y, c_z]` of flat index `f` (the inverse of [`flat_cell`]).
+#[inline]
+fn cell_of_flat(ncell: [usize; 3], f: usize) -> [usize; 3] {
+    let [_, ny, nz] = ncell;
+    [f / (ny * nz), (f / nz) % ny, f % nz]
 }
 
 /// Whether `order[k] == k` for every `k` (with `parallel` on the rayon pool).
@@ -999,9 +1008,9 @@ impl NeighborList {
                 std::mem::take(&mut self.stencil_codes),
                 std::mem::take(&mut self.stencil_len),
             );
-            let [_, ny, nz] = self.ncell;
+            let ncell = self.ncell;
             let fill = |f: usize, st: &mut [u32; 36], sc: &mut [u8; 36], len: &mut u8| {
-                let c = [f / (ny * nz), (f / nz) % ny, f % nz];
+                let c = cell_of_flat(ncell, f);
                 *len = self.stencil(c, shift, st, sc) as u8;
             };
             if parallel {
@@ -1319,6 +1328,27 @@ mod tests {
             }
         }
         v
+    }
+
+    #[test]
+    fn the_flat_cell_index_and_its_inverse_agree() {
+        for ncell in [[3, 3, 3], [4, 7, 5], [31, 31, 31], [2, 9, 1]] {
+            let total = ncell[0] * ncell[1] * ncell[2];
+            let mut seen = vec![false; total];
+            for x in 0..ncell[0] {
+                for y in 0..ncell[1] {
+                    for z in 0..ncell[2] {
+                        let f = flat_cell(ncell, [x, y, z]);
+                        assert!(
+                            f < total && !seen[f],
+                            "{ncell:?}: {f} twice or out of range"
+                        );
+                        seen[f] = true;
+                        assert_eq!(cell_of_flat(ncell, f), [x, y, z], "{ncell:?}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
