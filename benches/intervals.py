@@ -5,11 +5,12 @@ speed-up at the largest box, then all rounds of the files pooled.
 
 The same interval as `granflow_benches::median_interval` (benches/src/lib.rs),
 which newer runs print in their summary lines; this script re-reads older
-runs from their per-round lines.
+runs from their per-round lines (several runs appended to one file are
+read as consecutive rounds).
 
     python3 benches/intervals.py run1.json run2.json ...
 """
-import json, sys, math
+import json, sys
 
 
 def rank(n, level=0.95):
@@ -38,12 +39,21 @@ def med(v):
 pool_cost, pool_sp = [], []
 for f in sys.argv[1:]:
     rows = [json.loads(l) for l in open(f) if l.startswith('{') and 'summary' not in l]
-    by = {}
+    # One dict per round; a file may hold several runs one after another
+    # (their round numbers start again), so a round ends when a scene and
+    # thread count comes back.
+    by, cur = [], {}
     for r in rows:
-        by.setdefault(r['round'], {})[(r['n_particles'], r['threads'])] = r['particle_steps_per_second']
-    ns = sorted({n for d in by.values() for n, _ in d})
+        key = (r['n_particles'], r['threads'])
+        if key in cur:
+            by.append(cur)
+            cur = {}
+        cur[key] = r['particle_steps_per_second']
+    if cur:
+        by.append(cur)
+    ns = sorted({n for d in by for n, _ in d})
     cost, sp = [], []
-    for d in by.values():
+    for d in by:
         if len(ns) > 1 and (ns[0], 1) in d:
             cost.append(d[(ns[0], 1)] / d[(ns[-1], 1)])
         if (ns[-1], 2) in d:
