@@ -72,6 +72,17 @@
 //! a stable counting sort (the cells found on the pool, the counts and the
 //! placement serial), the same for any number of threads.
 //!
+//! # Sweep directions
+//! The pair loop sweeps the particles forward (rows in pair order, which
+//! fixes every sum above); the particle passes sweep them backward (last
+//! force block, last chunk and last particle first). Each pass then starts
+//! where the one before ended, on the lines still in cache, where two
+//! sweeps in one direction over a step larger than the cache would each
+//! find the other's start evicted (1e5 grains: 26 % fewer simulated memory
+//! misses and about 5 % less time on one thread; docs/performance.md,
+//! round 15). The particle updates are independent of each other and their
+//! statistics are reduced in chunk order: the same bits either way.
+//!
 //! # Adaptive skin
 //! The skin trades listed pairs (each tested every step) against builds.
 //! Per particle-step the work is, in units of one within-reach test,
@@ -1158,7 +1169,8 @@ fn particle_pass<const PASS: u8>(
         }
         None => len,
     };
-    for k in 0..scalar_len {
+    // Last particle first (module docs, "Sweep directions").
+    for k in (0..scalar_len).rev() {
         let (v, a, r, d, im) = (
             &mut vel[k],
             &mut accel[k],
@@ -1228,6 +1240,85 @@ fn particle_pass<const PASS: u8>(
     st.max_disp = max2.sqrt();
     st.max_speed = ((speed2[0] + speed2[1]) + speed2[2]).sqrt();
     st
+}
+
+/// The particle-pass arrays of the force blocks `lo..hi` (the force array
+/// in [`force_layout`]'s slices of two blocks, the statistics in chunks).
+struct BlockRun<'a> {
+    force: &'a mut [[f64; 3]],
+    inv_mass: &'a [f64],
+    vel: &'a mut [[f64; 3]],
+    acc: &'a mut [[f64; 3]],
+    xr: &'a mut [[f64; 4]],
+    disp: &'a mut [[f64; 3]],
+    stats: &'a mut [DriftStats],
+}
+
+impl<'a> BlockRun<'a> {
+    /// The first `blocks` blocks of `block` particles, and the rest.
+    fn split(self, blocks: usize, block: usize) -> (BlockRun<'a>, BlockRun<'a>) {
+        let k = blocks * block;
+        let (f0, f1) = self.force.split_at_mut(2 * k);
+        let (m0, m1) = self.inv_mass.split_at(k);
+        let (v0, v1) = self.vel.split_at_mut(k);
+        let (a0, a1) = self.acc.split_at_mut(k);
+        let (x0, x1) = self.xr.split_at_mut(k);
+        let (d0, d1) = self.disp.split_at_mut(k);
+        let (s0, s1) = self.stats.split_at_mut(k / PARTICLE_CHUNK);
+        (
+            BlockRun {
+                force: f0,
+                inv_mass: m0,
+                vel: v0,
+                acc: a0,
+                xr: x0,
+                disp: d0,
+                stats: s0,
+            },
+            BlockRun {
+                force: f1,
+                inv_mass: m1,
+                vel: v1,
+                acc: a1,
+                xr: x1,
+                disp: d1,
+                stats: s1,
+            },
+        )
+    }
+}
+
+/// `f(c, arrays of block c)` for the blocks `lo..hi`, last block first
+/// (module docs, "Sweep directions"); with `parallel` on the rayon pool,
+/// split where [`pair_blocks`] splits: at the top the lower half goes to
+/// the calling thread, as in the pair loop (so with two threads each
+/// thread sweeps back over the blocks its pair loop just swept), below
+/// that the upper half (each thread's blocks last first).
+fn sweep_back<F: Fn(usize, BlockRun<'_>) + Sync>(
+    run: BlockRun<'_>,
+    lo: usize,
+    hi: usize,
+    block: usize,
+    parallel: bool,
+    top: bool,
+    f: &F,
+) {
+    if hi - lo <= 1 {
+        f(lo, run);
+        return;
+    }
+    let mid = (lo + hi) / 2;
+    let (a, b) = run.split(mid - lo, block);
+    let low = move || sweep_back(a, lo, mid, block, parallel, false, f);
+    let high = move || sweep_back(b, mid, hi, block, parallel, false, f);
+    if !parallel {
+        high();
+        low();
+    } else if top {
+        rayon::join(low, high);
+    } else {
+        rayon::join(high, low);
+    }
 }
 
 /// Length of [`Simulation`]'s force array for `n` particles in blocks of
@@ -1704,8 +1795,8 @@ impl Simulation {
     /// One particle pass (`PASS`) over all particles, in force blocks (the
     /// gathering passes first subtract the block's halo entries,
     /// [`apply_halo`], then add the two parts of each force) and chunks
-    /// of [`PARTICLE_CHUNK`]; returns the first non-finite particle of a
-    /// drift.
+    /// of [`PARTICLE_CHUNK`], backward (module docs, "Sweep directions");
+    /// returns the first non-finite particle of a drift.
     fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
         let (half_dt, dt) = (0.5 * self.run.dt, self.run.dt);
         let gdot = self.domain.shear_rate();
@@ -1714,14 +1805,16 @@ impl Simulation {
         let block = self.spec.force_block_particles;
         let nb = self.xr.len().div_ceil(block);
         let halo = &self.halo;
-        let run_block = |c: usize,
-                         fr: &mut [[f64; 3]],
-                         im: &[f64],
-                         v: &mut [[f64; 3]],
-                         a: &mut [[f64; 3]],
-                         x: &mut [[f64; 4]],
-                         d: &mut [[f64; 3]],
-                         s: &mut [DriftStats]| {
+        let run_block = |c: usize, run: BlockRun<'_>| {
+            let BlockRun {
+                force: fr,
+                inv_mass: im,
+                vel: v,
+                acc: a,
+                xr: x,
+                disp: d,
+                stats: s,
+            } = run;
             let (prev, fr) = fr.split_at_mut(block);
             // Block 0 has no block before it.
             let with_prev = PASS != KICK_DRIFT && c > 0;
@@ -1733,7 +1826,8 @@ impl Simulation {
             } else {
                 &mut []
             };
-            let mut prevs = prev.chunks_mut(PARTICLE_CHUNK);
+            // Last chunk first ("Sweep directions").
+            let mut prevs = prev.chunks_mut(PARTICLE_CHUNK).rev();
             let chunks = fr
                 .chunks_mut(PARTICLE_CHUNK)
                 .zip(im.chunks(PARTICLE_CHUNK))
@@ -1742,7 +1836,7 @@ impl Simulation {
                 .zip(x.chunks_mut(PARTICLE_CHUNK))
                 .zip(d.chunks_mut(PARTICLE_CHUNK))
                 .zip(s.iter_mut());
-            for (k, ((((((fr, im), v), a), x), d), s)) in chunks.enumerate() {
+            for (k, ((((((fr, im), v), a), x), d), s)) in chunks.enumerate().rev() {
                 let c = ParticleChunk {
                     first: c * block + k * PARTICLE_CHUNK,
                     force: fr,
@@ -1756,35 +1850,16 @@ impl Simulation {
                 *s = particle_pass::<PASS>(simd, gdot, half_ly, half_dt, dt, c);
             }
         };
-        let sb = block / PARTICLE_CHUNK;
-        if parallel {
-            self.force
-                .par_chunks_mut(2 * block)
-                .zip(self.inv_mass.par_chunks(block))
-                .zip(self.vel.par_chunks_mut(block))
-                .zip(self.acc.par_chunks_mut(block))
-                .zip(self.xr.par_chunks_mut(block))
-                .zip(self.nl.disp.par_chunks_mut(block))
-                .zip(self.drift_stats.par_chunks_mut(sb))
-                .enumerate()
-                .for_each(|(c, ((((((fr, im), v), a), x), d), s))| {
-                    run_block(c, fr, im, v, a, x, d, s);
-                });
-        } else {
-            for (c, ((((((fr, im), v), a), x), d), s)) in self
-                .force
-                .chunks_mut(2 * block)
-                .zip(self.inv_mass.chunks(block))
-                .zip(self.vel.chunks_mut(block))
-                .zip(self.acc.chunks_mut(block))
-                .zip(self.xr.chunks_mut(block))
-                .zip(self.nl.disp.chunks_mut(block))
-                .zip(self.drift_stats.chunks_mut(sb))
-                .enumerate()
-            {
-                run_block(c, fr, im, v, a, x, d, s);
-            }
-        }
+        let run = BlockRun {
+            force: &mut self.force,
+            inv_mass: &self.inv_mass,
+            vel: &mut self.vel,
+            acc: &mut self.acc,
+            xr: &mut self.xr,
+            disp: &mut self.nl.disp,
+            stats: &mut self.drift_stats,
+        };
+        sweep_back(run, 0, nb.max(1), block, parallel, true, &run_block);
         if PASS == GATHER_KICK_DRIFT {
             self.force_zero = true;
         }

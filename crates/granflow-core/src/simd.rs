@@ -900,9 +900,9 @@ pub(crate) struct KickDrift {
 }
 
 /// The engine's particle pass "gather, closing half kick,
-/// opening half kick, drift" over one chunk, with AVX2 (one particle's three
-/// components per instruction, the scalar operations in the scalar order:
-/// the same bits): `F = force + prev` (or `force` without `prev`),
+/// opening half kick, drift" over one chunk, last particle first, with AVX2
+/// (one particle's three components per instruction, the scalar operations
+/// in the scalar order: the same bits): `F = force + prev` (or `force` without `prev`),
 /// `a = F / m`, `v = (v + a dt/2) + a dt/2`,
 /// then `force` and `prev` set to +0.0 (for the next pair pass),
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
@@ -992,7 +992,8 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     // coordinate and velocity, per lane (only its finiteness is used).
     let (mut max2, mut check) = (_mm_setzero_pd(), _mm256_setzero_pd());
     let mut speed2 = _mm256_setzero_pd();
-    for p in 0..len {
+    // Last particle first (the engine's "Sweep directions").
+    for p in (0..len).rev() {
         let f = if PREV {
             _mm256_add_pd(load3(&force[p]), load3(&prev[p]))
         } else {
