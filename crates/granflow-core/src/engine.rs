@@ -1084,7 +1084,10 @@ const GATHER: u8 = 0;
 /// gather and the closing half kick of the step;
 const GATHER_KICK: u8 = 1;
 /// gather, closing half kick, then the opening half kick and drift of the
-/// next step (the same operations in the same order as two passes);
+/// next step (the same operations in the same order as two passes), the
+/// accelerations used and not stored (the step's last pass and a sampling
+/// step's store them: the next pass that reads them is a [`KICK_DRIFT`]
+/// after those; 24 B per grain less written each step);
 const GATHER_KICK_DRIFT: u8 = 2;
 /// opening half kick and drift with the stored accelerations.
 const KICK_DRIFT: u8 = 3;
@@ -1148,20 +1151,13 @@ fn particle_pass<const PASS: u8>(
             half_dt,
             dt,
         };
-        simd::gather_kick_drift(
-            simd,
-            k,
-            force,
-            prev.as_deref_mut(),
-            inv_mass,
-            vel,
-            accel,
-            xr,
-            disp,
-        )
+        simd::gather_kick_drift(simd, k, force, prev.as_deref_mut(), inv_mass, vel, xr, disp)
     } else {
         None
     };
+    // The stored accelerations, or (fused pass) a scratch one.
+    let store = PASS != GATHER_KICK_DRIFT;
+    let mut scratch = [0.0; 3];
     let scalar_len = match fast {
         Some((m, c, v)) => {
             (max2, check, speed2) = (m, c, [v, 0.0, 0.0]);
@@ -1171,13 +1167,8 @@ fn particle_pass<const PASS: u8>(
     };
     // Last particle first (module docs, "Sweep directions").
     for k in (0..scalar_len).rev() {
-        let (v, a, r, d, im) = (
-            &mut vel[k],
-            &mut accel[k],
-            &mut xr[k],
-            &mut disp[k],
-            inv_mass[k],
-        );
+        let a = if store { &mut accel[k] } else { &mut scratch };
+        let (v, r, d, im) = (&mut vel[k], &mut xr[k], &mut disp[k], inv_mass[k]);
         if gather {
             let f = match &mut prev {
                 Some(p) => {
@@ -1462,7 +1453,9 @@ pub struct Simulation {
     xr: Vec<[f64; 4]>,
     /// Working velocities (no Lees–Edwards jump since the last build).
     vel: Vec<[f64; 3]>,
-    /// Working accelerations, masses and inverse masses.
+    /// Working accelerations (as of the last pass that stores them: the
+    /// closing pass of each call and of a sampling step, or a force
+    /// refresh; see [`GATHER_KICK_DRIFT`]), masses and inverse masses.
     acc: Vec<[f64; 3]>,
     mass: Vec<f64>,
     inv_mass: Vec<f64>,

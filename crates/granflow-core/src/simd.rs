@@ -903,7 +903,7 @@ pub(crate) struct KickDrift {
 /// opening half kick, drift" over one chunk, last particle first, with AVX2
 /// (one particle's three components per instruction, the scalar operations
 /// in the scalar order: the same bits): `F = force + prev` (or `force` without `prev`),
-/// `a = F / m`, `v = (v + a dt/2) + a dt/2`,
+/// `a = F / m` (not stored), `v = (v + a dt/2) + a dt/2`,
 /// then `force` and `prev` set to +0.0 (for the next pair pass),
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
 /// largest `|D|^2` (the same bits), a finiteness check (the sum of
@@ -922,7 +922,6 @@ pub(crate) fn gather_kick_drift(
     prev: Option<&mut [[f64; 3]]>,
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
-    acc: &mut [[f64; 3]],
     xr: &mut [[f64; 4]],
     disp: &mut [[f64; 3]],
 ) -> Option<(f64, f64, f64)> {
@@ -931,16 +930,12 @@ pub(crate) fn gather_kick_drift(
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
         return Some(unsafe {
             match prev {
-                Some(p) => {
-                    gather_kick_drift_avx2::<true>(k, force, p, inv_mass, vel, acc, xr, disp)
-                }
-                None => {
-                    gather_kick_drift_avx2::<false>(k, force, &mut [], inv_mass, vel, acc, xr, disp)
-                }
+                Some(p) => gather_kick_drift_avx2::<true>(k, force, p, inv_mass, vel, xr, disp),
+                None => gather_kick_drift_avx2::<false>(k, force, &mut [], inv_mass, vel, xr, disp),
             }
         });
     }
-    let _ = (simd, k, force, prev, inv_mass, vel, acc, xr, disp);
+    let _ = (simd, k, force, prev, inv_mass, vel, xr, disp);
     None
 }
 
@@ -953,7 +948,6 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     prev: &mut [[f64; 3]],
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
-    acc: &mut [[f64; 3]],
     xr: &mut [[f64; 4]],
     disp: &mut [[f64; 3]],
 ) -> (f64, f64, f64) {
@@ -986,7 +980,7 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     let len = vel.len();
     let (force, inv_mass) = (&mut force[..len], &inv_mass[..len]);
     let prev = if PREV { &mut prev[..len] } else { prev };
-    let (acc, xr, disp) = (&mut acc[..len], &mut xr[..len], &mut disp[..len]);
+    let (xr, disp) = (&mut xr[..len], &mut disp[..len]);
     let (h, dt) = (_mm256_set1_pd(k.half_dt), _mm256_set1_pd(k.dt));
     // Largest squared displacement (lane 0); sum of every drifted
     // coordinate and velocity, per lane (only its finiteness is used).
@@ -1005,7 +999,6 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
             prev[p] = [0.0; 3];
         }
         let a = _mm256_mul_pd(f, _mm256_set1_pd(inv_mass[p]));
-        store3(&mut acc[p], a);
         let ah = _mm256_mul_pd(a, h);
         let v = _mm256_add_pd(_mm256_add_pd(load3(&vel[p]), ah), ah);
         // SAFETY: a whole `[f64; 4]` (32 bytes).
