@@ -14,39 +14,42 @@
 //!
 //! # Parallel determinism
 //! The Verlet list is a half list (`i < j`, rows sorted by j) over particles
-//! numbered in cell order. The particles are cut into force blocks of
-//! [`SimulationSpec::force_block_particles`] consecutive particles (a fixed
-//! size, never derived from the thread count). Each block owns a slice of
-//! the force array holding its own particles followed by the next block's
-//! (`force_layout`). The pair loop of a block scatters each force as it
-//! goes, in pair order: `+F` to i (always in the block), `-F` to j in that
-//! slice when j is in this block or the next, and otherwise a halo entry
-//! `(j, F)` into the bucket (this block, j's block). The gather of block c
-//! then adds to its own part the part block c - 1 wrote for it and
-//! subtracts the halo entries aimed at it, source blocks in order and pair
-//! order within each (in one pass over the block: `apply_halo` folds the
-//! part before in where a halo entry applies, the gather adds the two parts
-//! as it reads them; the same operations). So the force on particle k is,
-//! every sum in pair order,
+//! numbered in cell order, and the force on every particle is summed in one
+//! entry of one array, in pair order. The particles are cut into force
+//! blocks of [`SimulationSpec::force_block_particles`] consecutive
+//! particles (a fixed size, never derived from the thread count): a pair is
+//! *direct* when j lies in i's block or the next ([`direct_end`]), and a
+//! *halo* pair otherwise (the periodic and Lees–Edwards images across the
+//! slowest index of the cell order). The pair loop scatters each force as
+//! it goes, in pair order: `+F` to i and, for a direct pair, `-F` to j; a
+//! halo pair leaves the entry `(j, F)` in a bucket, subtracted from j after
+//! the loop, in pair order. So the force on particle k is, every sum in
+//! pair order,
 //! ```text
-//! (0 - sum_{p: k second, same block} F_p + sum_{p: k first} F_p)
-//!   + (0 - sum_{p: k second, block before} F_p)
-//!   - sum_{p: k second, earlier blocks} F_p
+//! (0 + sum_{direct p: k first} F_p - sum_{direct p: k second} F_p) - sum_{halo p: k second} F_p
 //! ```
-//! Every floating-point operation
-//! happens in the same order for any number of threads: rayon only
-//! distributes whole blocks (pair forces, gather, kick and drift), and the
-//! statistics of fixed chunks of [`PARTICLE_CHUNK`] particles (virial,
-//! overlaps, counts, largest displacement) are reduced in chunk order. Each
-//! pair force is computed once (half list). With a single block (fewer
-//! particles than a block, as in the paper's scene) the pair loop scatters
-//! into one array and there is nothing to merge. The fused particle pass
-//! of a step (gather, kicks, drift) sets every force entry it reads to
-//! +0.0, so the next pair loop accumulates into a cleared array without a
-//! clearing pass of its own (after any other pass it clears the array
-//! first). The pair forces themselves
-//! are stored only on the last evaluation of a [`Simulation::step`] call
-//! (for [`Simulation::contacts`]).
+//! (the first sum interleaved with the second as the pairs come). On T
+//! threads the rows are cut into T ranges of whole chunks with about as
+//! many pairs each ([`row_ranges`]). A range skips the j side of a direct
+//! pair whose j lies past its end; the range that holds j computes those
+//! pairs again first, in pair order (its *incoming* pass over the rows of
+//! the block before its start, [`incoming_pairs`]: about a third of a
+//! block's pairs per range boundary), then its own rows. A pair force is
+//! the same bits wherever it is computed, so every particle receives the
+//! same terms in the same order for any number of threads: the cut moves
+//! only work. The halo buckets are kept per range and target block and
+//! applied range after range, pair order again. Every floating-point
+//! operation therefore happens in the same order for any number of
+//! threads: rayon only distributes whole ranges (pair forces, gather, kick
+//! and drift), and the statistics of fixed chunks of [`PARTICLE_CHUNK`]
+//! particles (virial, overlaps, counts, largest displacement) are reduced
+//! in chunk order. Each pair force is computed once on one thread (half
+//! list), and once more at a range boundary. The fused particle pass of a
+//! step (gather, kicks, drift) sets every force entry it reads to +0.0, so
+//! the next pair loop accumulates into a cleared array without a clearing
+//! pass of its own (after any other pass it clears the array first). The
+//! pair forces themselves are stored only on the last evaluation of a
+//! [`Simulation::step`] call (for [`Simulation::contacts`]).
 //!
 //! The pair loop works in blocks of `PAIR_BLOCK` pairs: a branch-free
 //! within-reach test compacts the pairs that touch (`simd.rs`: AVX2
@@ -75,7 +78,7 @@
 //! # Sweep directions
 //! The pair loop sweeps the particles forward (rows in pair order, which
 //! fixes every sum above); the particle passes sweep them backward (last
-//! force block, last chunk and last particle first). Each pass then starts
+//! range, last chunk and last particle first). Each pass then starts
 //! where the one before ended, on the lines still in cache, where two
 //! sweeps in one direction over a step larger than the cache would each
 //! find the other's start evicted (1e5 grains: 26 % fewer simulated memory
@@ -145,13 +148,22 @@ pub(crate) const IMAGE_TABLE: usize = 64;
 pub const PARTICLE_CHUNK: usize = 128;
 /// Default of [`SimulationSpec::force_block_particles`]: particles per force
 /// block (module docs, "Parallel determinism"). At 1e5 particles that is 25
-/// blocks (work for two threads in balance) of about 1.6 cell planes each
-/// (a third of the pairs cross a block boundary; docs/performance.md).
+/// blocks of about 1.4 cell planes: every pair but those across the
+/// slowest index's periodic image (a few per cent) is direct, and a range
+/// boundary recomputes about a third of a block's pairs.
 pub const FORCE_BLOCK_PARTICLES: usize = 4096;
-/// Fewest particles for which a step uses several threads: below, a few
-/// force blocks cannot keep two threads busy and the pool's overhead
-/// dominates (measured on 2 cores: 2 threads 1.02x one thread at 1e4, three
-/// blocks; 1.46x at 3e4; 1.6-1.85x at 1e5; docs/performance.md, round 5).
+/// Ranges of rows per thread of a parallel step (module docs, "Parallel
+/// determinism"): with two, a thread that finishes first takes a range
+/// still waiting (rayon's work stealing), for a range boundary's incoming
+/// pass (about 2 % of the pairs at 1e5 grains each). On this shared VM one
+/// range per thread measured 1.34x one thread at 1e5 against 1.66x with
+/// two (in-process alternation from the checkpoint; docs/performance.md,
+/// round 16).
+pub const RANGES_PER_THREAD: usize = 2;
+/// Fewest particles for which a step uses several threads: below, the
+/// pool's overhead dominates the work of a range (measured on 2 cores with
+/// round 5's force blocks: 2 threads 1.02x one thread at 1e4; 1.46x at 3e4;
+/// 1.6-1.85x at 1e5; docs/performance.md, round 5).
 pub const PARALLEL_MIN_PARTICLES: usize = 20_000;
 /// Adaptive skin: builds per trial of one skin value.
 pub const SKIN_TRIAL_BUILDS: u64 = 4;
@@ -255,10 +267,11 @@ pub struct SimulationSpec {
     pub parallel_min_particles: usize,
     /// Particles per force block (module docs, "Parallel determinism"), a
     /// positive multiple of [`PARTICLE_CHUNK`] (default
-    /// [`FORCE_BLOCK_PARTICLES`]). It fixes the order of the force
-    /// summation, so it changes the last bits of a run with more particles
-    /// than one block (never the physics), and it does not depend on the
-    /// thread count.
+    /// [`FORCE_BLOCK_PARTICLES`]). It decides which pair forces reach their
+    /// second grain after the pair loop (halo pairs) instead of during it,
+    /// so it changes the last bits of a run with more particles than one
+    /// block (never the physics), and it does not depend on the thread
+    /// count.
     pub force_block_particles: usize,
     /// Initial velocity fluctuation: standard deviation per component in
     /// units of `gdot D`.
@@ -812,6 +825,10 @@ struct PairCtx<'a, L> {
     store: bool,
     /// Particles per force block.
     block: usize,
+    /// The pairs of the ranges' incoming passes ([`collect_incoming`]),
+    /// range r's from `incoming_start[r]`.
+    incoming: simd::PairInput<'a, L>,
+    incoming_start: &'a [usize],
     /// Clear the force array before the pair loop: false when the fused
     /// particle pass left it zero (`Simulation::force_zero`).
     clear: bool,
@@ -837,9 +854,12 @@ pub(crate) const PAIR_BLOCK: usize = 256;
 /// With `STORE` every pair force is also written to `f_pair` (a constant,
 /// so the common evaluations test nothing per pair).
 struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: bool> {
-    /// First particle of the force block; particles per force block.
+    /// First particle of the range (`force[0]` is its force); particles
+    /// per force block; the end of the direct pairs of these rows
+    /// ([`direct_end`]).
     base: usize,
     block: usize,
+    direct_end: usize,
     step: u64,
     force: &'a mut [[f64; 3]],
     halo: &'a mut [Vec<Halo>],
@@ -876,12 +896,14 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: boo
             self.f_pair[q] = f;
         }
         if BLOCKED {
-            // j > i >= base: j is in this block or the next one iff
-            // j - base < force.len().
-            if let Some(o) = force.get_mut(j - self.base) {
-                o[0] -= f[0];
-                o[1] -= f[1];
-                o[2] -= f[2];
+            // j > i >= base. A direct pair whose j lies past this range is
+            // left to the incoming pass of j's range ([`incoming_pairs`]).
+            if j < self.direct_end {
+                if let Some(o) = force.get_mut(j - self.base) {
+                    o[0] -= f[0];
+                    o[1] -= f[1];
+                    o[2] -= f[2];
+                }
             } else {
                 self.halo[j / self.block].push(Halo { k: j as u32, f });
             }
@@ -915,13 +937,14 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: boo
     }
 }
 
-/// Pair forces of the rows `rows` (inside force block `base / block`) of
-/// the half list, scattered as they are computed (module docs, "Parallel
-/// determinism"): `+F` to i and `-F` to j in `force`, which holds this
-/// block's particles from `base` followed by the next block's (see
-/// [`force_layout`]); a j of a later block gets the halo entry `(j, F)` in
-/// `halo[j / block]` (the buckets of this block). Without `BLOCKED` (a
-/// single block) j is always in `force`. Pairs are visited in pair order.
+/// Pair forces of the rows `rows` (one chunk, inside a range from `base`)
+/// of the half list, scattered as they are computed (module docs,
+/// "Parallel determinism"): `+F` to i and, for a direct pair (`j <
+/// direct_end`), `-F` to j in `force`, which holds the range's particles
+/// from `base` (a j past the range is left to the incoming pass of its
+/// range); a halo pair gets the entry `(j, F)` in `halo[j / block]` (the
+/// buckets of this range). Without `BLOCKED` (one block and one range)
+/// j is always in `force`. Pairs are visited in pair order.
 /// `births` and `f_pair` are the slices of these rows' pairs; with
 /// `ctx.store` every pair force is also stored in `f_pair` (zero out of
 /// reach).
@@ -936,6 +959,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     ctx: &PairCtx<'_, L>,
     rows: std::ops::Range<usize>,
     base: usize,
+    direct_end: usize,
     force: &mut [[f64; 3]],
     halo: &mut [Vec<Halo>],
     f_pair: &mut [[f64; 3]],
@@ -943,11 +967,11 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
 ) -> PairStats {
     if ctx.store {
         pair_rows_with::<L, TRACK, CLAMP, BLOCKED, true>(
-            ctx, rows, base, force, halo, f_pair, births,
+            ctx, rows, base, direct_end, force, halo, f_pair, births,
         )
     } else {
         pair_rows_with::<L, TRACK, CLAMP, BLOCKED, false>(
-            ctx, rows, base, force, halo, f_pair, births,
+            ctx, rows, base, direct_end, force, halo, f_pair, births,
         )
     }
 }
@@ -964,6 +988,7 @@ fn pair_rows_with<
     ctx: &PairCtx<'_, L>,
     rows: std::ops::Range<usize>,
     base: usize,
+    direct_end: usize,
     force: &mut [[f64; 3]],
     halo: &mut [Vec<Halo>],
     f_pair: &mut [[f64; 3]],
@@ -979,6 +1004,7 @@ fn pair_rows_with<
     let mut sink = Scatter::<TRACK, CLAMP, BLOCKED, STORE> {
         base,
         block: ctx.block,
+        direct_end,
         step: ctx.step,
         force,
         halo,
@@ -1095,11 +1121,10 @@ const KICK_DRIFT: u8 = 3;
 /// Arrays of one chunk of particles for [`particle_pass`].
 struct ParticleChunk<'a> {
     first: usize,
-    /// The summed forces (read by the gathering passes): `force + prev`
-    /// per particle, or `force` alone without `prev` (block 0); the fused
-    /// pass ([`GATHER_KICK_DRIFT`]) sets both to +0.0 as it reads them.
+    /// The summed forces (read by the gathering passes, after the halo
+    /// entries); the fused pass ([`GATHER_KICK_DRIFT`]) sets them to +0.0
+    /// as it reads them.
     force: &'a mut [[f64; 3]],
-    prev: Option<&'a mut [[f64; 3]]>,
     inv_mass: &'a [f64],
     vel: &'a mut [[f64; 3]],
     acc: &'a mut [[f64; 3]],
@@ -1140,7 +1165,6 @@ fn particle_pass<const PASS: u8>(
         &mut c.disp[..len],
     );
     let (force, inv_mass) = (&mut c.force[..len], &c.inv_mass[..len]);
-    let mut prev = c.prev.map(|p| &mut p[..len]);
     // The fused pass clears the forces it has read (for the next pair pass).
     let clear = PASS == GATHER_KICK_DRIFT;
     // The common pass of a step, four-wide (same bits).
@@ -1151,7 +1175,7 @@ fn particle_pass<const PASS: u8>(
             half_dt,
             dt,
         };
-        simd::gather_kick_drift(simd, k, force, prev.as_deref_mut(), inv_mass, vel, xr, disp)
+        simd::gather_kick_drift(simd, k, force, inv_mass, vel, xr, disp)
     } else {
         None
     };
@@ -1170,20 +1194,7 @@ fn particle_pass<const PASS: u8>(
         let a = if store { &mut accel[k] } else { &mut scratch };
         let (v, r, d, im) = (&mut vel[k], &mut xr[k], &mut disp[k], inv_mass[k]);
         if gather {
-            let f = match &mut prev {
-                Some(p) => {
-                    let f = [
-                        force[k][0] + p[k][0],
-                        force[k][1] + p[k][1],
-                        force[k][2] + p[k][2],
-                    ];
-                    if clear {
-                        p[k] = [0.0; 3];
-                    }
-                    f
-                }
-                None => force[k],
-            };
+            let f = force[k];
             if clear {
                 force[k] = [0.0; 3];
             }
@@ -1233,9 +1244,10 @@ fn particle_pass<const PASS: u8>(
     st
 }
 
-/// The particle-pass arrays of the force blocks `lo..hi` (the force array
-/// in [`force_layout`]'s slices of two blocks, the statistics in chunks).
-struct BlockRun<'a> {
+/// The particle-pass arrays of a run of ranges (module docs, "Parallel
+/// determinism"): every array from the run's first particle, the
+/// statistics in chunks.
+struct RangeRun<'a> {
     force: &'a mut [[f64; 3]],
     inv_mass: &'a [f64],
     vel: &'a mut [[f64; 3]],
@@ -1245,11 +1257,10 @@ struct BlockRun<'a> {
     stats: &'a mut [DriftStats],
 }
 
-impl<'a> BlockRun<'a> {
-    /// The first `blocks` blocks of `block` particles, and the rest.
-    fn split(self, blocks: usize, block: usize) -> (BlockRun<'a>, BlockRun<'a>) {
-        let k = blocks * block;
-        let (f0, f1) = self.force.split_at_mut(2 * k);
+impl<'a> RangeRun<'a> {
+    /// The first `k` particles (a multiple of [`PARTICLE_CHUNK`]), and the rest.
+    fn split(self, k: usize) -> (RangeRun<'a>, RangeRun<'a>) {
+        let (f0, f1) = self.force.split_at_mut(k);
         let (m0, m1) = self.inv_mass.split_at(k);
         let (v0, v1) = self.vel.split_at_mut(k);
         let (a0, a1) = self.acc.split_at_mut(k);
@@ -1257,7 +1268,7 @@ impl<'a> BlockRun<'a> {
         let (d0, d1) = self.disp.split_at_mut(k);
         let (s0, s1) = self.stats.split_at_mut(k / PARTICLE_CHUNK);
         (
-            BlockRun {
+            RangeRun {
                 force: f0,
                 inv_mass: m0,
                 vel: v0,
@@ -1266,7 +1277,7 @@ impl<'a> BlockRun<'a> {
                 disp: d0,
                 stats: s0,
             },
-            BlockRun {
+            RangeRun {
                 force: f1,
                 inv_mass: m1,
                 vel: v1,
@@ -1279,29 +1290,27 @@ impl<'a> BlockRun<'a> {
     }
 }
 
-/// `f(c, arrays of block c)` for the blocks `lo..hi`, last block first
-/// (module docs, "Sweep directions"); with `parallel` on the rayon pool,
-/// split where [`pair_blocks`] splits: at the top the lower half goes to
-/// the calling thread, as in the pair loop (so with two threads each
-/// thread sweeps back over the blocks its pair loop just swept), below
-/// that the upper half (each thread's blocks last first).
-fn sweep_back<F: Fn(usize, BlockRun<'_>) + Sync>(
-    run: BlockRun<'_>,
-    lo: usize,
-    hi: usize,
-    block: usize,
+/// `f(lo, hi, arrays from lo)` for each range `bounds[r]..bounds[r + 1]`,
+/// last range first (module docs, "Sweep directions"); with `parallel` on
+/// the rayon pool, split where [`pair_ranges`] splits: at the top the
+/// lower half goes to the calling thread, as in the pair loop (so with two
+/// threads each thread sweeps back over the range its pair loop just
+/// swept), below that the upper half (each thread's ranges last first).
+fn sweep_back<F: Fn(usize, usize, RangeRun<'_>) + Sync>(
+    run: RangeRun<'_>,
+    bounds: &[usize],
     parallel: bool,
     top: bool,
     f: &F,
 ) {
-    if hi - lo <= 1 {
-        f(lo, run);
+    if bounds.len() <= 2 {
+        f(bounds[0], bounds[bounds.len() - 1], run);
         return;
     }
-    let mid = (lo + hi) / 2;
-    let (a, b) = run.split(mid - lo, block);
-    let low = move || sweep_back(a, lo, mid, block, parallel, false, f);
-    let high = move || sweep_back(b, mid, hi, block, parallel, false, f);
+    let m = bounds.len() / 2;
+    let (a, b) = run.split(bounds[m] - bounds[0]);
+    let low = move || sweep_back(a, &bounds[..=m], parallel, false, f);
+    let high = move || sweep_back(b, &bounds[m..], parallel, false, f);
     if !parallel {
         high();
         low();
@@ -1312,65 +1321,168 @@ fn sweep_back<F: Fn(usize, BlockRun<'_>) + Sync>(
     }
 }
 
-/// Length of [`Simulation`]'s force array for `n` particles in blocks of
-/// `block` (module docs, "Parallel determinism"). Block `b` accumulates into the
-/// `2 block` entries from `block + 2 b block`: first its own particles, then
-/// the next block's (the last block has only its own part). So the pair
-/// loop of a block writes one slice, `force[block..].chunks_mut(2 block)`,
-/// and the gather of block `c` reads `force.chunks_mut(2 block)`: the
-/// forces on it from block `c - 1`, then its own (the first `block` entries
-/// are zero, "from block -1").
-fn force_layout(n: usize, block: usize) -> usize {
-    let nb = n.div_ceil(block).max(1);
-    let last = n - (nb - 1) * block;
-    block * (2 * nb - 1) + last
+/// End of the direct pairs of row `i` (module docs, "Parallel
+/// determinism"): a pair `(i, j)` is direct when j lies in i's force block
+/// of `block` particles or the next one, `j < direct_end(i)`.
+fn direct_end(i: usize, block: usize, n: usize) -> usize {
+    ((i / block + 2) * block).min(n)
 }
 
-/// Prepare the forces of block `c` (particles from `c * block`) for the
-/// gather, which adds `own + prev` per particle (`prev`: the forces on them
-/// from block `c - 1`): subtract the halo entries aimed at them, source
-/// blocks in order and each bucket in pair order (module docs, "Parallel
-/// determinism"), each as `own = (own + prev) - F` with `prev` then set to
-/// `+0.0`. So a particle with halo entries ends with `((own + prev) - F1) -
-/// F2 ..` in `own` and the gather's `own + 0.0` leaves it unchanged: `own`
-/// is never `-0.0` (it starts at `+0.0`, and a round-to-nearest sum or
-/// difference is `-0.0` only from a `-0.0` operand in its place), so adding
-/// `+0.0` is exact. Every particle gets the same bits as completing
-/// `own + prev` first and subtracting the halo entries after, without a pass
-/// over the whole block. `halo` holds every block's row of buckets (`nb`
-/// each).
+/// Cut the rows `0..n` into `parts` ranges of whole chunks of
+/// [`PARTICLE_CHUNK`] with about as much work each (`row_start` as in the
+/// list): the listed pairs of a range's rows plus, after the first range,
+/// `extra` more (its incoming pass, [`collect_incoming`]: about 2 % of the
+/// pairs at 1e5 grains). `bounds` gets the boundaries, first 0, last n
+/// (fewer ranges when chunks run out). Only the work moves with the cut,
+/// never a bit of any result (module docs, "Parallel determinism").
+fn row_ranges(row_start: &[u32], n: usize, parts: usize, extra: u64, bounds: &mut Vec<usize>) {
+    bounds.clear();
+    bounds.push(0);
+    let (parts, chunks) = (parts.max(1) as u64, n.div_ceil(PARTICLE_CHUNK));
+    let total = row_start[n] as u64;
+    let extra = extra.min(total / parts);
+    // With W the work of each range, range 0 has W pairs and the others
+    // W - extra, so boundary t lies at t W - (t - 1) extra.
+    let w = (total + (parts - 1) * extra) / parts;
+    for t in 1..parts {
+        let want = t * w - (t - 1) * extra;
+        // The first chunk start with at least `want` pairs before it.
+        let (mut a, mut b) = (0, chunks);
+        while a < b {
+            let c = (a + b) / 2;
+            if (row_start[c * PARTICLE_CHUNK] as u64) < want {
+                a = c + 1;
+            } else {
+                b = c;
+            }
+        }
+        let at = a * PARTICLE_CHUNK;
+        if at > bounds[bounds.len() - 1] && at < n {
+            bounds.push(at);
+        }
+    }
+    bounds.push(n);
+}
+
+/// The pairs of every range's incoming pass (module docs, "Parallel
+/// determinism"; [`incoming_pairs`]): for the range `lo..hi`, the direct
+/// pairs of rows before `lo` whose j lies in the range. They can only come
+/// from rows of the force block before `lo`'s (direct pairs reach one block
+/// ahead), and each row's j ascend, so each row gives one run. Copied in
+/// pair order into `out`, range after range, range r's from `start[r]`
+/// (none for range 0).
+fn collect_incoming(
+    row_start: &[u32],
+    list: &simd::PairList,
+    bounds: &[usize],
+    block: usize,
+    out: &mut simd::PairList,
+    start: &mut Vec<usize>,
+) {
+    let n = bounds[bounds.len() - 1];
+    let (pair, code) = (list.pairs(), list.codes());
+    let e = out.edit();
+    e.pair.clear();
+    e.code.clear();
+    start.clear();
+    start.extend([0, 0]);
+    for w in bounds[1..].windows(2) {
+        let (lo, hi) = (w[0], w[1]);
+        for i in (lo / block).saturating_sub(1) * block..lo {
+            let (p0, p1) = (row_start[i] as usize, row_start[i + 1] as usize);
+            let row = &pair[p0..p1];
+            if row.last().is_none_or(|p| (p[1] as usize) < lo) {
+                continue;
+            }
+            let end = direct_end(i, block, n).min(hi);
+            let a = p0 + row.partition_point(|p| (p[1] as usize) < lo);
+            let b = p0 + row.partition_point(|p| (p[1] as usize) < end);
+            e.pair.extend_from_slice(&pair[a..b]);
+            e.code.extend_from_slice(&code[a..b]);
+        }
+        start.push(e.pair.len());
+    }
+}
+
+/// Subtract from `force` (the particles `lo..hi`) the halo entries aimed
+/// at them (module docs, "Parallel determinism"): the buckets of every
+/// range in order (`halo` holds `nb` per range, `ranges` of them), each in
+/// pair order, so every particle gets its halo terms in pair order.
 fn apply_halo(
     halo: &[Vec<Halo>],
     nb: usize,
-    c: usize,
+    ranges: usize,
     block: usize,
-    prev: &mut [[f64; 3]],
-    own: &mut [[f64; 3]],
+    lo: usize,
+    hi: usize,
+    force: &mut [[f64; 3]],
 ) {
-    let base = c * block;
-    for b in 0..c {
-        for e in &halo[b * nb + c] {
-            let k = e.k as usize - base;
-            let (o, p) = (&mut own[k], &mut prev[k]);
-            o[0] = (o[0] + p[0]) - e.f[0];
-            o[1] = (o[1] + p[1]) - e.f[1];
-            o[2] = (o[2] + p[2]) - e.f[2];
-            *p = [0.0; 3];
+    for t in lo / block..hi.div_ceil(block) {
+        for r in 0..ranges {
+            for e in &halo[r * nb + t] {
+                let k = e.k as usize;
+                if (lo..hi).contains(&k) {
+                    let o = &mut force[k - lo];
+                    o[0] -= e.f[0];
+                    o[1] -= e.f[1];
+                    o[2] -= e.f[2];
+                }
+            }
         }
     }
 }
 
-/// Pair forces of force blocks `lo..hi` (module docs, "Parallel
-/// determinism"), on the rayon pool with `parallel` (recursive halving at
-/// block boundaries; nothing is allocated), else in order: the same
-/// operations either way. `force` (from block `lo`'s own part, see
-/// [`force_layout`]), `f_pair`, `births`, `stats` (one per chunk of
-/// [`PARTICLE_CHUNK`]) and `halo` (`nb` buckets per block) start at block
-/// `lo`.
+/// The incoming pass of the range from `lo` (module docs, "Parallel
+/// determinism"): the direct pairs of earlier rows whose j lies in the
+/// range, which the ranges of those rows skipped (`input`, from
+/// [`collect_incoming`]), their forces computed again (the same bits:
+/// the same two passes on the same inputs) and `-F` into `force` (from
+/// `lo`), in pair order, before the range's own rows.
+fn incoming_pairs<L: NormalLaw, const CLAMP: bool>(
+    simd: bool,
+    input: &simd::PairInput<'_, L>,
+    lo: usize,
+    force: &mut [[f64; 3]],
+) {
+    let mut sink = Incoming { lo, force };
+    let mut sums = simd::PairSums::default();
+    let mut hits = [0u32; PAIR_BLOCK];
+    let n = input.pairs().0.len();
+    let mut start = 0;
+    while start < n {
+        let end = (start + PAIR_BLOCK).min(n);
+        let k = simd::reach_hits(simd, input, start..end, &mut hits);
+        sink = simd::pair_forces::<L, _, CLAMP>(simd, input, &hits[..k], &mut sums, sink);
+        start = end;
+    }
+}
+
+/// The sink of [`incoming_pairs`]: `-F` to j only (i, the statistics and
+/// the contact births belong to the range of the row).
+struct Incoming<'a> {
+    lo: usize,
+    force: &'a mut [[f64; 3]],
+}
+
+impl simd::PairSink for Incoming<'_> {
+    #[inline(always)]
+    fn apply(&mut self, _q: usize, [_, j]: [u32; 2], frc: [f64; 4]) {
+        let o = &mut self.force[j as usize - self.lo];
+        o[0] -= frc[0];
+        o[1] -= frc[1];
+        o[2] -= frc[2];
+    }
+}
+
+/// Pair forces of the rows `lo..hi`, one range (module docs, "Parallel
+/// determinism"): clear what needs it, the incoming pass (`lo > 0`), then
+/// the range's rows chunk by chunk. `force` (from `lo`), `f_pair` and
+/// `births` (from the range's first pair), `stats` (one per chunk) and
+/// `halo` (`nb` buckets) are those of range `r`.
 #[allow(clippy::too_many_arguments)]
-fn pair_blocks<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
+fn pair_range<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
-    parallel: bool,
+    r: usize,
     lo: usize,
     hi: usize,
     force: &mut [[f64; 3]],
@@ -1380,39 +1492,71 @@ fn pair_blocks<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     halo: &mut [Vec<Halo>],
 ) {
     let (n, block, rs) = (ctx.input.xr().len(), ctx.block, ctx.row_start);
-    let nb = n.div_ceil(block);
-    if hi - lo == 1 {
-        let base = lo * block;
-        if ctx.clear {
-            force.as_flattened_mut().fill(0.0);
-        }
-        halo.iter_mut().for_each(Vec::clear);
-        let (mut f_rest, mut b_rest) = (f_pair, births);
-        for (k, st) in stats.iter_mut().enumerate() {
-            let first = base + k * PARTICLE_CHUNK;
-            let rows = first..(first + PARTICLE_CHUNK).min(n);
-            let len = (rs[rows.end] - rs[rows.start]) as usize;
-            let (fp, f_tail) = std::mem::take(&mut f_rest).split_at_mut(len);
-            f_rest = f_tail;
-            let (b, b_tail) = std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
-            b_rest = b_tail;
-            *st = if nb > 1 {
-                pair_rows::<L, TRACK, CLAMP, true>(ctx, rows, base, force, halo, fp, b)
-            } else {
-                pair_rows::<L, TRACK, CLAMP, false>(ctx, rows, base, force, halo, fp, b)
-            };
-        }
+    if ctx.clear {
+        force.as_flattened_mut().fill(0.0);
+    }
+    halo.iter_mut().for_each(Vec::clear);
+    if r > 0 {
+        let mine = ctx
+            .incoming
+            .part(ctx.incoming_start[r]..ctx.incoming_start[r + 1]);
+        incoming_pairs::<L, CLAMP>(ctx.simd, &mine, lo, force);
+    }
+    // One block and one range: every j is direct and in `force`.
+    let blocked = n > block || hi - lo < n;
+    let (mut f_rest, mut b_rest) = (f_pair, births);
+    for (k, st) in stats.iter_mut().enumerate() {
+        let first = lo + k * PARTICLE_CHUNK;
+        let rows = first..(first + PARTICLE_CHUNK).min(hi);
+        let len = (rs[rows.end] - rs[rows.start]) as usize;
+        let (fp, f_tail) = std::mem::take(&mut f_rest).split_at_mut(len);
+        f_rest = f_tail;
+        let (b, b_tail) = std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
+        b_rest = b_tail;
+        let end = direct_end(first, block, n);
+        *st = if blocked {
+            pair_rows::<L, TRACK, CLAMP, true>(ctx, rows, lo, end, force, halo, fp, b)
+        } else {
+            pair_rows::<L, TRACK, CLAMP, false>(ctx, rows, lo, end, force, halo, fp, b)
+        };
+    }
+}
+
+/// Pair forces of the ranges `bounds[r]..bounds[r + 1]` (module docs,
+/// "Parallel determinism"), on the rayon pool with `parallel` (recursive
+/// halving at range boundaries; nothing is allocated), else in order: the
+/// same operations either way. `force`, `f_pair`, `births`, `stats` (one
+/// per chunk of [`PARTICLE_CHUNK`]) and `halo` (`nb` buckets per range)
+/// start at the first range, range `r0` of the step.
+#[allow(clippy::too_many_arguments)]
+fn pair_ranges<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
+    ctx: &PairCtx<'_, L>,
+    parallel: bool,
+    r0: usize,
+    bounds: &[usize],
+    force: &mut [[f64; 3]],
+    f_pair: &mut [[f64; 3]],
+    births: &mut [u64],
+    stats: &mut [PairStats],
+    halo: &mut [Vec<Halo>],
+) {
+    let (lo, hi) = (bounds[0], bounds[bounds.len() - 1]);
+    if bounds.len() <= 2 {
+        pair_range::<L, TRACK, CLAMP>(ctx, r0, lo, hi, force, f_pair, births, stats, halo);
         return;
     }
-    let mid = (lo + hi) / 2;
-    let split_pair = (rs[mid * block] - rs[lo * block]) as usize;
-    let (f0, f1) = force.split_at_mut((mid - lo) * 2 * block);
+    let (rs, nb) = (ctx.row_start, ctx.input.xr().len().div_ceil(ctx.block));
+    let m = bounds.len() / 2;
+    let mid = bounds[m];
+    let split_pair = (rs[mid] - rs[lo]) as usize;
+    let (f0, f1) = force.split_at_mut(mid - lo);
     let (p0, p1) = f_pair.split_at_mut(split_pair);
     let (b0, b1) = births.split_at_mut(if TRACK { split_pair } else { 0 });
-    let (s0, s1) = stats.split_at_mut((mid - lo) * block / PARTICLE_CHUNK);
-    let (h0, h1) = halo.split_at_mut((mid - lo) * nb);
-    let mut left = || pair_blocks::<L, TRACK, CLAMP>(ctx, parallel, lo, mid, f0, p0, b0, s0, h0);
-    let mut right = || pair_blocks::<L, TRACK, CLAMP>(ctx, parallel, mid, hi, f1, p1, b1, s1, h1);
+    let (s0, s1) = stats.split_at_mut((mid - lo) / PARTICLE_CHUNK);
+    let (h0, h1) = halo.split_at_mut(m * nb);
+    let (l, r) = (&bounds[..=m], &bounds[m..]);
+    let mut left = || pair_ranges::<L, TRACK, CLAMP>(ctx, parallel, r0, l, f0, p0, b0, s0, h0);
+    let mut right = || pair_ranges::<L, TRACK, CLAMP>(ctx, parallel, r0 + m, r, f1, p1, b1, s1, h1);
     if parallel {
         rayon::join(left, right);
     } else {
@@ -1467,14 +1611,23 @@ pub struct Simulation {
     r_min: f64,
     /// The pair forces, stored on the last evaluation of a call.
     f_pair: Vec<[f64; 3]>,
-    /// Summed pair forces per particle, per force block ([`force_layout`]).
+    /// Summed pair forces per particle (module docs, "Parallel determinism").
     force: Vec<[f64; 3]>,
     /// Every entry of `force` is +0.0: the fused pass
     /// ([`GATHER_KICK_DRIFT`]) clears what it reads, so the next pair pass
     /// need not clear the array itself.
     force_zero: bool,
-    /// Halo buckets, `[source block][target block]` flattened.
+    /// Halo buckets, `[range][target block]` flattened.
     halo: Vec<Vec<Halo>>,
+    /// The ranges of the last pair loop, `ranges[r]..ranges[r + 1]`
+    /// ([`row_ranges`]); the particle passes sweep the same ones.
+    ranges: Vec<usize>,
+    /// The list (builds, inner filters) and thread count `ranges` was cut for.
+    ranges_list: Option<(u64, u64, usize)>,
+    /// The pairs of the ranges' incoming passes ([`collect_incoming`]),
+    /// range r's from `incoming_start[r]`.
+    incoming: simd::PairList,
+    incoming_start: Vec<usize>,
     shift: [[f64; 4]; IMAGE_TABLE],
     build_step: u64,
     skin_tuner: SkinTuner,
@@ -1545,6 +1698,10 @@ impl Simulation {
             force: Vec::new(),
             force_zero: false,
             halo: Vec::new(),
+            ranges: Vec::new(),
+            ranges_list: None,
+            incoming: simd::PairList::default(),
+            incoming_start: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step: 0,
             skin_tuner: SkinTuner::new(),
@@ -1721,6 +1878,25 @@ impl Simulation {
         self.f_pair.resize(np, [0.0; 3]);
         self.pair_stats
             .resize(n_chunks.max(1), PairStats::default());
+        let parts = if parallel {
+            RANGES_PER_THREAD * rayon::current_num_threads()
+        } else {
+            1
+        };
+        // (Cut again when the list changes: a build or an inner filter.)
+        let list = (self.nl.rebuilds(), self.nl.inner_filters(), parts);
+        if self.ranges_list != Some(list) || self.ranges.last() != Some(&n) {
+            let (rs, block) = (&self.nl.row_start, self.spec.force_block_particles);
+            let (inc, start) = (&mut self.incoming, &mut self.incoming_start);
+            row_ranges(rs, n, parts, 0, &mut self.ranges);
+            if self.ranges.len() > 2 {
+                // Balance the work of the incoming passes (range 1's counted).
+                collect_incoming(rs, &self.nl.list, &self.ranges, block, inc, start);
+                row_ranges(rs, n, parts, (start[2] - start[1]) as u64, &mut self.ranges);
+            }
+            collect_incoming(rs, &self.nl.list, &self.ranges, block, inc, start);
+            self.ranges_list = Some(list);
+        }
         let ctx = PairCtx {
             clamped: self.spec.tension == Tension::Clamped,
             input: self.nl.list.input(law, &self.xr, &self.vel, &self.shift),
@@ -1731,25 +1907,29 @@ impl Simulation {
             simd: simd::avx2_available(),
             store,
             block: self.spec.force_block_particles,
+            incoming: self.incoming.input(law, &self.xr, &self.vel, &self.shift),
+            incoming_start: &self.incoming_start,
             clear: !self.force_zero,
         };
         self.force_zero = false;
         let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
         let nb = n.div_ceil(ctx.block);
-        self.halo.resize_with(nb * nb, Vec::new);
-        // (A new length only with a new force block size or particle count,
-        // and then `force_zero` is false: a new scene or a restored one.)
-        self.force.resize(force_layout(n, ctx.block), [0.0; 3]);
+        let nr = self.ranges.len() - 1;
+        self.halo.resize_with(nr * nb, Vec::new);
+        // (A new length only with a new particle count, and then
+        // `force_zero` is false: a new scene or a restored one.)
+        self.force.resize(n, [0.0; 3]);
         let (fo, fp, st, h) = (
-            &mut self.force[ctx.block..],
+            &mut self.force[..],
             &mut self.f_pair[..],
             &mut self.pair_stats[..n_chunks],
-            &mut self.halo[..nb * nb],
+            &mut self.halo[..nr * nb],
         );
+        let b = &self.ranges;
         if ctx.clamped {
-            pair_blocks::<L, TRACK, true>(&ctx, parallel, 0, nb, fo, fp, births, st, h);
+            pair_ranges::<L, TRACK, true>(&ctx, parallel, 0, b, fo, fp, births, st, h);
         } else {
-            pair_blocks::<L, TRACK, false>(&ctx, parallel, 0, nb, fo, fp, births, st, h);
+            pair_ranges::<L, TRACK, false>(&ctx, parallel, 0, b, fo, fp, births, st, h);
         }
         let mut worst = PairStats::default();
         for s in &self.pair_stats[..n_chunks] {
@@ -1785,21 +1965,28 @@ impl Simulation {
         Ok(())
     }
 
-    /// One particle pass (`PASS`) over all particles, in force blocks (the
-    /// gathering passes first subtract the block's halo entries,
-    /// [`apply_halo`], then add the two parts of each force) and chunks
-    /// of [`PARTICLE_CHUNK`], backward (module docs, "Sweep directions");
-    /// returns the first non-finite particle of a drift.
+    /// One particle pass (`PASS`) over all particles, in the ranges of the
+    /// last pair loop (the gathering passes first subtract the range's halo
+    /// entries, [`apply_halo`]) and chunks of [`PARTICLE_CHUNK`], backward
+    /// (module docs, "Sweep directions"); returns the first non-finite
+    /// particle of a drift.
     fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
         let (half_dt, dt) = (0.5 * self.run.dt, self.run.dt);
         let gdot = self.domain.shear_rate();
         let half_ly = 0.5 * self.domain.length()[1];
         let simd = simd::avx2_available();
+        let n = self.xr.len();
         let block = self.spec.force_block_particles;
-        let nb = self.xr.len().div_ceil(block);
+        let nb = n.div_ceil(block);
+        // (Before the first pair loop of a scene: one range.)
+        if self.ranges.last() != Some(&n) {
+            self.ranges.clear();
+            self.ranges.extend([0, n]);
+        }
+        let nr = self.ranges.len() - 1;
         let halo = &self.halo;
-        let run_block = |c: usize, run: BlockRun<'_>| {
-            let BlockRun {
+        let run_range = |lo: usize, hi: usize, run: RangeRun<'_>| {
+            let RangeRun {
                 force: fr,
                 inv_mass: im,
                 vel: v,
@@ -1808,19 +1995,10 @@ impl Simulation {
                 disp: d,
                 stats: s,
             } = run;
-            let (prev, fr) = fr.split_at_mut(block);
-            // Block 0 has no block before it.
-            let with_prev = PASS != KICK_DRIFT && c > 0;
-            if with_prev {
-                apply_halo(halo, nb, c, block, prev, fr);
+            if PASS != KICK_DRIFT {
+                apply_halo(halo, nb, nr, block, lo, hi, fr);
             }
-            let prev: &mut [[f64; 3]] = if with_prev {
-                &mut prev[..fr.len()]
-            } else {
-                &mut []
-            };
             // Last chunk first ("Sweep directions").
-            let mut prevs = prev.chunks_mut(PARTICLE_CHUNK).rev();
             let chunks = fr
                 .chunks_mut(PARTICLE_CHUNK)
                 .zip(im.chunks(PARTICLE_CHUNK))
@@ -1831,9 +2009,8 @@ impl Simulation {
                 .zip(s.iter_mut());
             for (k, ((((((fr, im), v), a), x), d), s)) in chunks.enumerate().rev() {
                 let c = ParticleChunk {
-                    first: c * block + k * PARTICLE_CHUNK,
+                    first: lo + k * PARTICLE_CHUNK,
                     force: fr,
-                    prev: prevs.next(),
                     inv_mass: im,
                     vel: v,
                     acc: a,
@@ -1843,8 +2020,8 @@ impl Simulation {
                 *s = particle_pass::<PASS>(simd, gdot, half_ly, half_dt, dt, c);
             }
         };
-        let run = BlockRun {
-            force: &mut self.force,
+        let run = RangeRun {
+            force: &mut self.force[..n],
             inv_mass: &self.inv_mass,
             vel: &mut self.vel,
             acc: &mut self.acc,
@@ -1852,7 +2029,7 @@ impl Simulation {
             disp: &mut self.nl.disp,
             stats: &mut self.drift_stats,
         };
-        sweep_back(run, 0, nb.max(1), block, parallel, true, &run_block);
+        sweep_back(run, &self.ranges, parallel, true, &run_range);
         if PASS == GATHER_KICK_DRIFT {
             self.force_zero = true;
         }
@@ -2430,15 +2607,13 @@ mod tests {
         let vel: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
         let xr: Vec<[f64; 4]> = (0..n).map(|_| [u(), u(), u(), 0.5 + u()]).collect();
         let disp: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
-        let prev: Vec<[f64; 3]> = (0..n).map(|_| [u(), u(), u()]).collect();
-        let run = |simd: bool, force: &[[f64; 3]], prev: Option<&[[f64; 3]]>| {
+        let run = |simd: bool, force: &[[f64; 3]]| {
             let (mut v, mut a, mut x, mut d) =
                 (vel.clone(), vec![[0.0; 3]; n], xr.clone(), disp.clone());
-            let (mut f, mut p) = (force.to_vec(), prev.map(<[_]>::to_vec));
+            let mut f = force.to_vec();
             let c = ParticleChunk {
                 first: 0,
                 force: &mut f,
-                prev: p.as_deref_mut(),
                 inv_mass: &inv_mass,
                 vel: &mut v,
                 acc: &mut a,
@@ -2446,8 +2621,7 @@ mod tests {
                 disp: &mut d,
             };
             let st = particle_pass::<GATHER_KICK_DRIFT>(simd, 0.7, 0.3, 1e-3, 2e-3, c);
-            let read = f.iter().chain(p.iter().flatten()).flatten();
-            assert!(read.into_iter().all(|e| e.to_bits() == 0), "forces left");
+            assert!(f.iter().flatten().all(|e| e.to_bits() == 0), "forces left");
             let bits: Vec<u64> = v
                 .iter()
                 .chain(&a)
@@ -2458,80 +2632,74 @@ mod tests {
                 .collect();
             (bits, st.max_disp.to_bits(), st.bad)
         };
-        let fine = run(true, &force, None);
-        assert_eq!(fine, run(false, &force, None));
+        let fine = run(true, &force);
+        assert_eq!(fine, run(false, &force));
         assert_eq!(fine.2, None);
-        // With the forces from the block before: the same bits both ways,
-        // and not those without them.
-        let two = run(true, &force, Some(&prev));
-        assert_eq!(two, run(false, &force, Some(&prev)));
-        assert_ne!(two.0, fine.0);
         // A non-finite force makes its particle's drift non-finite: both
         // passes report that particle.
         force[137][1] = f64::INFINITY;
         force[200][2] = f64::NAN;
-        let bad = run(true, &force, Some(&prev));
+        let bad = run(true, &force);
         assert_eq!(bad.2, Some(137));
-        assert_eq!(bad.2, run(false, &force, Some(&prev)).2);
+        assert_eq!(bad.2, run(false, &force).2);
     }
 
-    /// In blocks of 128 particles a sheared box uses both ways a force
-    /// reaches a grain of another block: the next block's part of the force
-    /// array, and halo entries for later blocks (periodic and Lees-Edwards
-    /// images); the forces then sum to zero (Newton's third law).
+    /// In blocks of 128 particles on two threads (four ranges) a sheared
+    /// box uses every way a pair force reaches its second grain: direct
+    /// pairs into the next block, direct pairs left to the incoming pass of
+    /// the next range, and halo entries (periodic and Lees-Edwards images);
+    /// the forces then sum to zero (Newton's third law) and are the grains'
+    /// mass times acceleration.
     #[test]
-    fn force_blocks_use_the_next_block_part_and_halo_entries() {
+    fn forces_reach_grains_directly_by_the_incoming_pass_and_by_halo_entries() {
         let mut spec = SimulationSpec::paper(Law::Linear(
             crate::contact::Linear::new(1.0e4, 0.52).unwrap(),
         ));
         spec.box_size = [8.0; 3];
         spec.shear_rate = 0.1;
         spec.force_block_particles = 128;
-        let mut sim = Simulation::new(spec).unwrap();
-        sim.step(20).unwrap();
+        spec.parallel_min_particles = 0;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let sim = pool.install(|| {
+            let mut sim = Simulation::new(spec).unwrap();
+            sim.step(20).unwrap();
+            sim
+        });
         let (n, block) = (sim.n_particles(), 128);
         let nb = n.div_ceil(block);
         assert!(nb >= 4, "{nb} blocks");
+        assert!(sim.ranges.len() >= 4, "{:?}", sim.ranges);
         let halo: usize = sim.halo.iter().map(Vec::len).sum();
-        let next: usize = (0..nb - 1)
-            .map(|b| {
-                let at = block + 2 * b * block + block;
-                sim.force[at..at + block]
-                    .iter()
-                    .filter(|f| f[0] != 0.0)
-                    .count()
-            })
-            .sum();
+        let (mut next, mut incoming) = (0, 0);
+        for &[i, j] in sim.nl.pairs() {
+            let (i, j) = (i as usize, j as usize);
+            if j / block == i / block + 1 {
+                next += 1;
+                incoming += sim.ranges[1..].iter().any(|&b| i < b && b <= j) as usize;
+            }
+        }
         println!(
-            "{nb} blocks: {next} grains with forces from the block before, {halo} halo entries"
+            "{nb} blocks, ranges {:?}: {next} pairs into the next block, {incoming} of them incoming, {halo} halo entries",
+            sim.ranges
         );
-        assert!(halo > 0 && next > 0);
-        // After the gather each block's own part plus the part before it
-        // (the block before's, less what the halo entries folded into the
-        // own part) holds the complete forces on its grains: they sum to
-        // zero, and they are the grains' mass times acceleration.
+        assert!(halo > 0 && next > incoming && incoming > 0);
+        // After the closing pass (it does not clear the forces) `force`
+        // holds the complete forces, halo entries subtracted.
         let mut total = [0.0f64; 3];
         let mut scale = 0.0f64;
-        for c in 0..nb {
-            let at = block + 2 * c * block;
-            let m = block.min(n - c * block);
-            let (own, prev) = (
-                &sim.force[at..at + m],
-                &sim.force[at - block..at - block + m],
-            );
-            for (k, (o, p)) in own.iter().zip(prev).enumerate() {
-                let f: [f64; 3] = std::array::from_fn(|d| o[d] + p[d]);
-                let i = c * block + k;
-                let ma: [f64; 3] = std::array::from_fn(|d| sim.acc[i][d] / sim.inv_mass[i]);
-                for d in 0..3 {
-                    assert!(
-                        (f[d] - ma[d]).abs() <= 1e-12 * f[d].abs().max(1e-30),
-                        "{f:?} {ma:?}"
-                    );
-                }
-                (0..3).for_each(|d| total[d] += f[d]);
-                scale += f[0].abs() + f[1].abs() + f[2].abs();
+        for (i, f) in sim.force.iter().enumerate() {
+            let ma: [f64; 3] = std::array::from_fn(|d| sim.acc[i][d] / sim.inv_mass[i]);
+            for d in 0..3 {
+                assert!(
+                    (f[d] - ma[d]).abs() <= 1e-12 * f[d].abs().max(1e-30),
+                    "{f:?} {ma:?}"
+                );
             }
+            (0..3).for_each(|d| total[d] += f[d]);
+            scale += f[0].abs() + f[1].abs() + f[2].abs();
         }
         assert!(
             total.iter().all(|t| t.abs() < 1e-12 * scale),

@@ -902,9 +902,9 @@ pub(crate) struct KickDrift {
 /// The engine's particle pass "gather, closing half kick,
 /// opening half kick, drift" over one chunk, last particle first, with AVX2
 /// (one particle's three components per instruction, the scalar operations
-/// in the scalar order: the same bits): `F = force + prev` (or `force` without `prev`),
+/// in the scalar order: the same bits): `F = force`,
 /// `a = F / m` (not stored), `v = (v + a dt/2) + a dt/2`,
-/// then `force` and `prev` set to +0.0 (for the next pair pass),
+/// then `force` set to +0.0 (for the next pair pass),
 /// `D += (v - u x̂) dt` with `u = gdot (y - Ly/2)`, `x += v dt`. Returns the
 /// largest `|D|^2` (the same bits), a finiteness check (the sum of
 /// every drifted coordinate and velocity (and radius), in lanes, of which
@@ -919,7 +919,6 @@ pub(crate) fn gather_kick_drift(
     simd: bool,
     k: KickDrift,
     force: &mut [[f64; 3]],
-    prev: Option<&mut [[f64; 3]]>,
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
     xr: &mut [[f64; 4]],
@@ -928,24 +927,18 @@ pub(crate) fn gather_kick_drift(
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set when the CPU has AVX2 (`avx2_available`).
-        return Some(unsafe {
-            match prev {
-                Some(p) => gather_kick_drift_avx2::<true>(k, force, p, inv_mass, vel, xr, disp),
-                None => gather_kick_drift_avx2::<false>(k, force, &mut [], inv_mass, vel, xr, disp),
-            }
-        });
+        return Some(unsafe { gather_kick_drift_avx2(k, force, inv_mass, vel, xr, disp) });
     }
-    let _ = (simd, k, force, prev, inv_mass, vel, xr, disp);
+    let _ = (simd, k, force, inv_mass, vel, xr, disp);
     None
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn gather_kick_drift_avx2<const PREV: bool>(
+unsafe fn gather_kick_drift_avx2(
     k: KickDrift,
     force: &mut [[f64; 3]],
-    prev: &mut [[f64; 3]],
     inv_mass: &[f64],
     vel: &mut [[f64; 3]],
     xr: &mut [[f64; 4]],
@@ -979,7 +972,6 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     }
     let len = vel.len();
     let (force, inv_mass) = (&mut force[..len], &inv_mass[..len]);
-    let prev = if PREV { &mut prev[..len] } else { prev };
     let (xr, disp) = (&mut xr[..len], &mut disp[..len]);
     let (h, dt) = (_mm256_set1_pd(k.half_dt), _mm256_set1_pd(k.dt));
     // Largest squared displacement (lane 0); sum of every drifted
@@ -988,16 +980,9 @@ unsafe fn gather_kick_drift_avx2<const PREV: bool>(
     let mut speed2 = _mm256_setzero_pd();
     // Last particle first (the engine's "Sweep directions").
     for p in (0..len).rev() {
-        let f = if PREV {
-            _mm256_add_pd(load3(&force[p]), load3(&prev[p]))
-        } else {
-            load3(&force[p])
-        };
-        // Cleared for the next pair pass while the lines are in cache.
+        let f = load3(&force[p]);
+        // Cleared for the next pair pass while the line is in cache.
         force[p] = [0.0; 3];
-        if PREV {
-            prev[p] = [0.0; 3];
-        }
         let a = _mm256_mul_pd(f, _mm256_set1_pd(inv_mass[p]));
         let ah = _mm256_mul_pd(a, h);
         let v = _mm256_add_pd(_mm256_add_pd(load3(&vel[p]), ah), ah);

@@ -172,6 +172,10 @@ impl Simulation {
             force: _,
             force_zero: _,
             halo: _,
+            ranges: _,
+            ranges_list: _,
+            incoming: _,
+            incoming_start: _,
             shift: _,
             build_step,
             skin_tuner,
@@ -381,7 +385,7 @@ impl Simulation {
             .map(|&o| particles.inv_mass[o as usize])
             .collect();
         let chunks = n.div_ceil(PARTICLE_CHUNK);
-        let force = vec![[0.0; 3]; force_layout(n, spec.force_block_particles)];
+        let force = vec![[0.0; 3]; n];
         let mut sim = Simulation {
             spec,
             run,
@@ -399,6 +403,10 @@ impl Simulation {
             force,
             force_zero: false,
             halo: Vec::new(),
+            ranges: Vec::new(),
+            ranges_list: None,
+            incoming: simd::PairList::default(),
+            incoming_start: Vec::new(),
             shift: [[0.0; 4]; IMAGE_TABLE],
             build_step,
             skin_tuner,
