@@ -834,8 +834,9 @@ struct PairCtx<'a, L> {
     clear: bool,
 }
 
-/// One force on a particle of a later force block (module docs, "Parallel
-/// determinism"): subtracted from particle `k` by the gather of its block.
+/// The force of a halo pair on its second particle `k`, two or more force
+/// blocks after the first (module docs, "Parallel determinism"):
+/// subtracted from `k` after the pair loop ([`apply_halo`]).
 #[derive(Debug, Clone, Copy)]
 struct Halo {
     k: u32,
@@ -873,8 +874,8 @@ struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, co
 impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: bool> simd::PairSink
     for Scatter<'_, TRACK, CLAMP, BLOCKED, STORE>
 {
-    /// With several force blocks (N above a block, where the arrays
-    /// outgrow the caches).
+    /// With several force blocks or ranges (N above a block, where the
+    /// arrays outgrow the caches).
     const PREFETCH: bool = BLOCKED;
 
     #[inline(always)]

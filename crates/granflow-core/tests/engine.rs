@@ -362,9 +362,8 @@ fn force_blocks_change_only_the_rounding() {
 
 #[test]
 fn momentum_is_conserved_to_round_off_in_force_blocks() {
-    // Every pair force reaches both grains, also through the next block's
-    // part of the force array and the halo entries (blocks of 128: at
-    // least 5 blocks here).
+    // Every pair force reaches both grains, also across force blocks and
+    // through the halo entries (blocks of 128: at least 5 blocks here).
     let mut spec = small(9.0, 0.5, 0.0, 0.52);
     spec.force_block_particles = 128;
     assert!(spec.validate().unwrap().n_particles > 4 * 128);
