@@ -29,12 +29,14 @@
 //! (0 + sum_{direct p: k first} F_p - sum_{direct p: k second} F_p) - sum_{halo p: k second} F_p
 //! ```
 //! (the first sum interleaved with the second as the pairs come). On T
-//! threads the rows are cut into T ranges of whole chunks with about as
-//! many pairs each ([`row_ranges`]). A range skips the j side of a direct
-//! pair whose j lies past its end; the range that holds j computes those
-//! pairs again first, in pair order (its *incoming* pass over the rows of
-//! the block before its start, [`incoming_pairs`]: about a third of a
-//! block's pairs per range boundary), then its own rows. A pair force is
+//! threads the rows are cut into [`RANGES_PER_THREAD`] T ranges of whole
+//! chunks with about as much work each ([`row_ranges`]; rayon runs them,
+//! a thread done first taking a waiting range). A range skips the j side
+//! of a direct pair whose j lies past its end; the range that holds j
+//! computes those pairs again first, in pair order (its *incoming* pass
+//! over the rows of the block before its start, [`incoming_pairs`]: 1.2 %
+//! of the listed pairs per range boundary at 1e5 grains), then its own
+//! rows. A pair force is
 //! the same bits wherever it is computed, so every particle receives the
 //! same terms in the same order for any number of threads: the cut moves
 //! only work. The halo buckets are kept per range and target block and
@@ -150,12 +152,12 @@ pub const PARTICLE_CHUNK: usize = 128;
 /// block (module docs, "Parallel determinism"). At 1e5 particles that is 25
 /// blocks of about 1.4 cell planes: every pair but those across the
 /// slowest index's periodic image (a few per cent) is direct, and a range
-/// boundary recomputes about a third of a block's pairs.
+/// boundary recomputes about 4,100 of the 344,000 listed pairs (1.2 %).
 pub const FORCE_BLOCK_PARTICLES: usize = 4096;
 /// Ranges of rows per thread of a parallel step (module docs, "Parallel
 /// determinism"): with two, a thread that finishes first takes a range
 /// still waiting (rayon's work stealing), for a range boundary's incoming
-/// pass (about 2 % of the pairs at 1e5 grains each). On this shared VM one
+/// pass (about 1.2 % of the listed pairs at 1e5 grains each). On this shared VM one
 /// range per thread measured 1.34x one thread at 1e5 against 1.66x with
 /// two (in-process alternation from the checkpoint; docs/performance.md,
 /// round 16).
@@ -1332,8 +1334,8 @@ fn direct_end(i: usize, block: usize, n: usize) -> usize {
 /// Cut the rows `0..n` into `parts` ranges of whole chunks of
 /// [`PARTICLE_CHUNK`] with about as much work each (`row_start` as in the
 /// list): the listed pairs of a range's rows plus, after the first range,
-/// `extra` more (its incoming pass, [`collect_incoming`]: about 2 % of the
-/// pairs at 1e5 grains). `bounds` gets the boundaries, first 0, last n
+/// `extra` more (its incoming pass, [`collect_incoming`]: about 1.2 % of
+/// the pairs at 1e5 grains). `bounds` gets the boundaries, first 0, last n
 /// (fewer ranges when chunks run out). Only the work moves with the cut,
 /// never a bit of any result (module docs, "Parallel determinism").
 fn row_ranges(row_start: &[u32], n: usize, parts: usize, extra: u64, bounds: &mut Vec<usize>) {
