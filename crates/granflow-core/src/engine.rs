@@ -1121,8 +1121,9 @@ const GATHER_KICK_DRIFT: u8 = 2;
 /// opening half kick and drift with the stored accelerations.
 const KICK_DRIFT: u8 = 3;
 
-/// Arrays of one chunk of particles for [`particle_pass`].
-struct ParticleChunk<'a> {
+/// The particle-pass arrays of consecutive particles from `first` (a chunk
+/// for [`particle_pass`], or a range).
+struct GrainRun<'a> {
     first: usize,
     /// The summed forces (read by the gathering passes, after the halo
     /// entries); the fused pass ([`GATHER_KICK_DRIFT`]) sets them to +0.0
@@ -1133,6 +1134,38 @@ struct ParticleChunk<'a> {
     acc: &'a mut [[f64; 3]],
     xr: &'a mut [[f64; 4]],
     disp: &'a mut [[f64; 3]],
+}
+
+impl<'a> GrainRun<'a> {
+    /// The first `k` particles, and the rest.
+    fn split(self, k: usize) -> (GrainRun<'a>, GrainRun<'a>) {
+        let (f0, f1) = self.force.split_at_mut(k);
+        let (m0, m1) = self.inv_mass.split_at(k);
+        let (v0, v1) = self.vel.split_at_mut(k);
+        let (a0, a1) = self.acc.split_at_mut(k);
+        let (x0, x1) = self.xr.split_at_mut(k);
+        let (d0, d1) = self.disp.split_at_mut(k);
+        (
+            GrainRun {
+                first: self.first,
+                force: f0,
+                inv_mass: m0,
+                vel: v0,
+                acc: a0,
+                xr: x0,
+                disp: d0,
+            },
+            GrainRun {
+                first: self.first + k,
+                force: f1,
+                inv_mass: m1,
+                vel: v1,
+                acc: a1,
+                xr: x1,
+                disp: d1,
+            },
+        )
+    }
 }
 
 /// Turn the summed forces of a chunk of particles into accelerations, kick,
@@ -1146,7 +1179,7 @@ fn particle_pass<const PASS: u8>(
     half_ly: f64,
     half_dt: f64,
     dt: f64,
-    c: ParticleChunk<'_>,
+    c: GrainRun<'_>,
 ) -> DriftStats {
     use crate::integrate::{drift, kick};
     let mut st = DriftStats::default();
@@ -1248,58 +1281,37 @@ fn particle_pass<const PASS: u8>(
 }
 
 /// The particle-pass arrays of a run of ranges (module docs, "Parallel
-/// determinism"): every array from the run's first particle, the
-/// statistics in chunks.
+/// determinism") and their statistics, one per chunk.
 struct RangeRun<'a> {
-    force: &'a mut [[f64; 3]],
-    inv_mass: &'a [f64],
-    vel: &'a mut [[f64; 3]],
-    acc: &'a mut [[f64; 3]],
-    xr: &'a mut [[f64; 4]],
-    disp: &'a mut [[f64; 3]],
+    grains: GrainRun<'a>,
     stats: &'a mut [DriftStats],
 }
 
 impl<'a> RangeRun<'a> {
     /// The first `k` particles (a multiple of [`PARTICLE_CHUNK`]), and the rest.
     fn split(self, k: usize) -> (RangeRun<'a>, RangeRun<'a>) {
-        let (f0, f1) = self.force.split_at_mut(k);
-        let (m0, m1) = self.inv_mass.split_at(k);
-        let (v0, v1) = self.vel.split_at_mut(k);
-        let (a0, a1) = self.acc.split_at_mut(k);
-        let (x0, x1) = self.xr.split_at_mut(k);
-        let (d0, d1) = self.disp.split_at_mut(k);
+        let (g0, g1) = self.grains.split(k);
         let (s0, s1) = self.stats.split_at_mut(k / PARTICLE_CHUNK);
         (
             RangeRun {
-                force: f0,
-                inv_mass: m0,
-                vel: v0,
-                acc: a0,
-                xr: x0,
-                disp: d0,
+                grains: g0,
                 stats: s0,
             },
             RangeRun {
-                force: f1,
-                inv_mass: m1,
-                vel: v1,
-                acc: a1,
-                xr: x1,
-                disp: d1,
+                grains: g1,
                 stats: s1,
             },
         )
     }
 }
 
-/// `f(lo, hi, arrays from lo)` for each range `bounds[r]..bounds[r + 1]`,
+/// `f(arrays of the range)` for each range `bounds[r]..bounds[r + 1]`,
 /// last range first (module docs, "Sweep directions"); with `parallel` on
 /// the rayon pool, split where [`pair_ranges`] splits: at the top the
 /// lower half goes to the calling thread, as in the pair loop (so with two
 /// threads each thread sweeps back over the range its pair loop just
 /// swept), below that the upper half (each thread's ranges last first).
-fn sweep_back<F: Fn(usize, usize, RangeRun<'_>) + Sync>(
+fn sweep_back<F: Fn(RangeRun<'_>) + Sync>(
     run: RangeRun<'_>,
     bounds: &[usize],
     parallel: bool,
@@ -1307,7 +1319,7 @@ fn sweep_back<F: Fn(usize, usize, RangeRun<'_>) + Sync>(
     f: &F,
 ) {
     if bounds.len() <= 2 {
-        f(bounds[0], bounds[bounds.len() - 1], run);
+        f(run);
         return;
     }
     let m = bounds.len() / 2;
@@ -1701,7 +1713,8 @@ impl Simulation {
             force: Vec::new(),
             force_zero: false,
             halo: Vec::new(),
-            ranges: Vec::new(),
+            // One range until the first pair loop cuts them.
+            ranges: vec![0, run.n_particles],
             ranges_list: None,
             incoming: simd::PairList::default(),
             incoming_start: Vec::new(),
@@ -1888,7 +1901,7 @@ impl Simulation {
         };
         // (Cut again when the list changes: a build or an inner filter.)
         let list = (self.nl.rebuilds(), self.nl.inner_filters(), parts);
-        if self.ranges_list != Some(list) || self.ranges.last() != Some(&n) {
+        if self.ranges_list != Some(list) {
             let (rs, block) = (&self.nl.row_start, self.spec.force_block_particles);
             let (inc, start) = (&mut self.incoming, &mut self.incoming_start);
             row_ranges(rs, n, parts, 0, &mut self.ranges);
@@ -1981,55 +1994,31 @@ impl Simulation {
         let n = self.xr.len();
         let block = self.spec.force_block_particles;
         let nb = n.div_ceil(block);
-        // (Before the first pair loop of a scene: one range.)
-        if self.ranges.last() != Some(&n) {
-            self.ranges.clear();
-            self.ranges.extend([0, n]);
-        }
         let nr = self.ranges.len() - 1;
         let halo = &self.halo;
-        let run_range = |lo: usize, hi: usize, run: RangeRun<'_>| {
-            let RangeRun {
-                force: fr,
-                inv_mass: im,
-                vel: v,
-                acc: a,
-                xr: x,
-                disp: d,
-                stats: s,
-            } = run;
+        let run_range = |run: RangeRun<'_>| {
+            let RangeRun { mut grains, stats } = run;
             if PASS != KICK_DRIFT {
-                apply_halo(halo, nb, nr, block, lo, hi, fr);
+                let (lo, hi) = (grains.first, grains.first + grains.vel.len());
+                apply_halo(halo, nb, nr, block, lo, hi, grains.force);
             }
             // Last chunk first ("Sweep directions").
-            let chunks = fr
-                .chunks_mut(PARTICLE_CHUNK)
-                .zip(im.chunks(PARTICLE_CHUNK))
-                .zip(v.chunks_mut(PARTICLE_CHUNK))
-                .zip(a.chunks_mut(PARTICLE_CHUNK))
-                .zip(x.chunks_mut(PARTICLE_CHUNK))
-                .zip(d.chunks_mut(PARTICLE_CHUNK))
-                .zip(s.iter_mut());
-            for (k, ((((((fr, im), v), a), x), d), s)) in chunks.enumerate().rev() {
-                let c = ParticleChunk {
-                    first: lo + k * PARTICLE_CHUNK,
-                    force: fr,
-                    inv_mass: im,
-                    vel: v,
-                    acc: a,
-                    xr: x,
-                    disp: d,
-                };
-                *s = particle_pass::<PASS>(simd, gdot, half_ly, half_dt, dt, c);
+            for (k, s) in stats.iter_mut().enumerate().rev() {
+                let (head, chunk) = grains.split(k * PARTICLE_CHUNK);
+                grains = head;
+                *s = particle_pass::<PASS>(simd, gdot, half_ly, half_dt, dt, chunk);
             }
         };
         let run = RangeRun {
-            force: &mut self.force[..n],
-            inv_mass: &self.inv_mass,
-            vel: &mut self.vel,
-            acc: &mut self.acc,
-            xr: &mut self.xr,
-            disp: &mut self.nl.disp,
+            grains: GrainRun {
+                first: 0,
+                force: &mut self.force[..n],
+                inv_mass: &self.inv_mass,
+                vel: &mut self.vel,
+                acc: &mut self.acc,
+                xr: &mut self.xr,
+                disp: &mut self.nl.disp,
+            },
             stats: &mut self.drift_stats,
         };
         sweep_back(run, &self.ranges, parallel, true, &run_range);
@@ -2614,7 +2603,7 @@ mod tests {
             let (mut v, mut a, mut x, mut d) =
                 (vel.clone(), vec![[0.0; 3]; n], xr.clone(), disp.clone());
             let mut f = force.to_vec();
-            let c = ParticleChunk {
+            let c = GrainRun {
                 first: 0,
                 force: &mut f,
                 inv_mass: &inv_mass,

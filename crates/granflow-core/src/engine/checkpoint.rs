@@ -403,7 +403,7 @@ impl Simulation {
             force,
             force_zero: false,
             halo: Vec::new(),
-            ranges: Vec::new(),
+            ranges: vec![0, n],
             ranges_list: None,
             incoming: simd::PairList::default(),
             incoming_start: Vec::new(),
