@@ -313,6 +313,18 @@ impl<'a, L> PairInput<'a, L> {
         (self.pair, self.code)
     }
 
+    /// The same law, particles and shift table with the pairs of `list`
+    /// (checked against the particles by its bound, O(1)).
+    pub(crate) fn with_pairs<'b>(&self, list: &'b PairList) -> PairInput<'b, L>
+    where
+        L: Copy,
+        'a: 'b,
+    {
+        PairInput::checked(
+            self.law, self.xr, self.vel, self.shift, &list.pair, &list.code, list.bound,
+        )
+    }
+
     /// The pairs `range` (indices into the result count from
     /// `range.start`); a part of checked pairs is checked.
     pub(crate) fn part(&self, range: std::ops::Range<usize>) -> Self
