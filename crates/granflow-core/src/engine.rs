@@ -30,14 +30,14 @@
 //! ```
 //! (the first sum interleaved with the second as the pairs come). On T
 //! threads the rows are cut into [`RANGES_PER_THREAD`] T ranges of whole
-//! chunks with about as much work each ("Balance" below; rayon runs them,
-//! a thread done first taking a waiting range). A range skips the j side
-//! of a direct pair whose j lies past its end; the range that holds j
-//! computes those pairs again first, in pair order (its *incoming* pass
-//! over the rows of the block before its start, [`incoming_pairs`]: 1.2 %
-//! of the listed pairs per range boundary at 1e5 grains), then its own
-//! rows. A pair force is
-//! the same bits wherever it is computed, so every particle receives the
+//! chunks with about as much work each ([`row_ranges`], "Balance" below;
+//! rayon runs them, a thread done first taking a waiting range). A range
+//! skips the j side of a direct pair whose j lies past its end; the range
+//! that holds j computes those pairs again first, in pair order (its
+//! *incoming* pass over the rows of the block before its start,
+//! [`incoming_pairs`]: 1.2 % of the listed pairs per range boundary at
+//! 1e5 grains), then its own rows. A pair force is the same bits wherever
+//! it is computed, so every particle receives the
 //! same terms in the same order for any number of threads: the cut moves
 //! only work. The halo buckets are kept per range and target block and
 //! applied range after range, pair order again. Every floating-point
@@ -89,27 +89,17 @@
 //! statistics are reduced in chunk order: the same bits either way.
 //!
 //! # Balance
-//! How the work is shared never changes a bit (above); only how long the
-//! threads wait for each other. The pair loop's ranges are cut again
-//! whenever the list changes (a build or an inner filter, about every ten
-//! steps at 1e5 grains; [`Balance::recut`]). The first cut, and any cut
-//! for a new number of ranges, gives each range as many listed pairs
-//! (plus, after the first, its incoming pairs). After that each range's
-//! pair loop is timed, and the next cut weighs every listed pair by the
-//! seconds per pair its range took (relative to the mean, at most
-//! [`RATE_CLAMP`] either way, the sums before a cut kept at half weight,
-//! [`BALANCE_MEMORY`]) and moves each boundary halfway to the cut that
-//! balances that weighted work. On a shared VM the two virtual CPUs run
-//! at different speeds that change over seconds (the paper scene pinned to
-//! one or the other: 19 against 26 M particle-steps/s minutes apart), so a
-//! cut by counts alone leaves one thread waiting at every step; measured
-//! rates per pair differed by 30–40 % between the two threads' ranges.
-//! Each range collects its own incoming pairs after a cut, in parallel
-//! ([`collect_incoming`]). The particle passes start from the same ranges
-//! and halve each one down to [`SWEEP_LEAF_CHUNKS`] chunks on the pool
-//! (the upper half first), so a thread done first takes a waiting lower
-//! part of the other's: their cost per grain is even, and stealing needs
-//! no incoming pass.
+//! The pair loop's ranges are cut again whenever the list changes (a
+//! build or an inner filter, about every ten steps at 1e5 grains;
+//! [`Balance::recut`]), each with as many listed pairs plus, after the
+//! first, its incoming pairs (as many as the last cut's ranges had on
+//! average). Each range collects its own incoming pairs after a cut, on
+//! its thread ([`collect_incoming`]). How the work is shared never changes
+//! a bit (above); only how long the threads wait for each other. A cut by
+//! the measured time of each range, and particle passes split finer so
+//! that the threads could steal parts of ranges, halved the time a thread
+//! waits but not the step's (docs/performance.md, round 17): two threads
+//! share one memory path, and a thread that waits leaves it to the other.
 //!
 //! # Adaptive skin
 //! The skin trades listed pairs (each tested every step) against builds.
@@ -185,20 +175,6 @@ pub const FORCE_BLOCK_PARTICLES: usize = 4096;
 /// two (in-process alternation from the checkpoint; docs/performance.md,
 /// round 16).
 pub const RANGES_PER_THREAD: usize = 2;
-/// Largest measured slowdown or speedup per unit of work that a range's
-/// next cut believes (module docs, "Balance"): a range seen more than 1.5
-/// times slower or faster than the mean per listed pair (a stall of its
-/// thread, say) counts as 1.5.
-pub const RATE_CLAMP: f64 = 1.5;
-/// What the next cut keeps of the ranges' measured work and seconds
-/// (module docs, "Balance"): half, so a cut sees the last interval
-/// between lists (about ten steps at 1e5 grains) with the ones before it
-/// fading.
-pub const BALANCE_MEMORY: f64 = 0.5;
-/// Chunks of [`PARTICLE_CHUNK`] below which a parallel particle pass stops
-/// halving a range (module docs, "Balance"): 16 chunks, 2048 grains, so a
-/// thread done first takes a waiting part of the other's range.
-pub const SWEEP_LEAF_CHUNKS: usize = 16;
 /// Fewest particles for which a step uses several threads: below, the
 /// pool's overhead dominates the work of a range (measured on 2 cores with
 /// round 5's force blocks: 2 threads 1.02x one thread at 1e4; 1.46x at 3e4;
@@ -867,8 +843,6 @@ struct PairCtx<'a, L> {
     /// The ranges were cut again: each collects its incoming pairs
     /// ([`collect_incoming`]) before its incoming pass.
     collect: bool,
-    /// Time each range's pair loop (for the next cut, [`Balance`]).
-    timed: bool,
     /// Clear the force array before the pair loop: false when the fused
     /// particle pass left it zero (`Simulation::force_zero`).
     clear: bool,
@@ -1357,7 +1331,7 @@ fn sweep_back<F: Fn(RangeRun<'_>) + Sync>(
     f: &F,
 ) {
     if bounds.len() <= 2 {
-        sweep_range(run, parallel, f);
+        f(run);
         return;
     }
     let m = bounds.len() / 2;
@@ -1374,23 +1348,6 @@ fn sweep_back<F: Fn(RangeRun<'_>) + Sync>(
     }
 }
 
-/// `f(arrays)` over one range, last part first; with `parallel` halved at
-/// chunk boundaries down to [`SWEEP_LEAF_CHUNKS`] chunks, the upper half
-/// first on the calling thread, so a thread done first takes a waiting
-/// lower half (module docs, "Balance").
-fn sweep_range<F: Fn(RangeRun<'_>) + Sync>(run: RangeRun<'_>, parallel: bool, f: &F) {
-    let chunks = run.stats.len();
-    if !parallel || chunks <= SWEEP_LEAF_CHUNKS {
-        f(run);
-        return;
-    }
-    let (low, high) = run.split(chunks / 2 * PARTICLE_CHUNK);
-    rayon::join(
-        || sweep_range(high, parallel, f),
-        || sweep_range(low, parallel, f),
-    );
-}
-
 /// End of the direct pairs of row `i` (module docs, "Parallel
 /// determinism"): a pair `(i, j)` is direct when j lies in i's force block
 /// of `block` particles or the next one, `j < direct_end(i)`.
@@ -1399,35 +1356,28 @@ fn direct_end(i: usize, block: usize, n: usize) -> usize {
 }
 
 /// Cut the rows `0..n` into `parts` ranges of whole chunks of
-/// [`PARTICLE_CHUNK`] with about as much work each: `work_before(i)` is the
-/// work of the rows `0..i` (non-decreasing in `i`), and every range after
-/// the first has `extra` more (its incoming pass, [`collect_incoming`]:
-/// about 1.2 % of the pairs at 1e5 grains). `bounds` gets the boundaries,
-/// first 0, last n (fewer ranges when chunks run out). Only the work moves
-/// with the cut, never a bit of any result (module docs, "Parallel
-/// determinism").
-fn balanced_cut(
-    n: usize,
-    parts: usize,
-    extra: f64,
-    work_before: impl Fn(usize) -> f64,
-    bounds: &mut Vec<usize>,
-) {
+/// [`PARTICLE_CHUNK`] with about as much work each (`row_start` as in the
+/// list): the listed pairs of a range's rows plus, after the first range,
+/// `extra` more (its incoming pass, [`collect_incoming`]: about 1.2 % of
+/// the pairs at 1e5 grains). `bounds` gets the boundaries, first 0, last n
+/// (fewer ranges when chunks run out). Only the work moves with the cut,
+/// never a bit of any result (module docs, "Parallel determinism").
+fn row_ranges(row_start: &[u32], n: usize, parts: usize, extra: u64, bounds: &mut Vec<usize>) {
     bounds.clear();
     bounds.push(0);
-    let (parts, chunks) = (parts.max(1), n.div_ceil(PARTICLE_CHUNK));
-    let total = work_before(n);
-    let extra = extra.clamp(0.0, total / parts as f64);
-    // With W the work of each range, range 0 has W and the others W -
-    // extra of their own rows, so boundary t lies at t W - (t - 1) extra.
-    let w = (total + (parts - 1) as f64 * extra) / parts as f64;
+    let (parts, chunks) = (parts.max(1) as u64, n.div_ceil(PARTICLE_CHUNK));
+    let total = row_start[n] as u64;
+    let extra = extra.min(total / parts);
+    // With W the work of each range, range 0 has W pairs and the others
+    // W - extra, so boundary t lies at t W - (t - 1) extra.
+    let w = (total + (parts - 1) * extra) / parts;
     for t in 1..parts {
-        let want = t as f64 * w - (t - 1) as f64 * extra;
-        // The first chunk start with at least `want` work before it.
+        let want = t * w - (t - 1) * extra;
+        // The first chunk start with at least `want` pairs before it.
         let (mut a, mut b) = (0, chunks);
         while a < b {
             let c = (a + b) / 2;
-            if work_before(c * PARTICLE_CHUNK) < want {
+            if (row_start[c * PARTICLE_CHUNK] as u64) < want {
                 a = c + 1;
             } else {
                 b = c;
@@ -1441,10 +1391,9 @@ fn balanced_cut(
     bounds.push(n);
 }
 
-/// How the rows and grains are shared among threads (module docs,
-/// "Balance"): the ranges of the pair loop, what each was measured to
-/// cost, and each range's incoming pairs. Only the work moves with it,
-/// never a bit of any result.
+/// How the rows are shared among threads (module docs, "Balance"): the
+/// ranges of the pair loop and each range's incoming pairs. Only the work
+/// moves with it, never a bit of any result.
 #[derive(Debug, Clone)]
 struct Balance {
     /// The ranges `ranges[r]..ranges[r + 1]` of the pair loop; the particle
@@ -1453,13 +1402,6 @@ struct Balance {
     /// The list (builds, inner filters) and the number of ranges asked for
     /// that `ranges` was cut for.
     list: Option<(u64, u64, usize)>,
-    /// Each range's work per step: its listed pairs plus its incoming pairs.
-    pairs: Vec<f64>,
-    /// Each range's work and the seconds its pair loop took, summed over
-    /// the steps (timed only with several ranges), the sums before each
-    /// cut halved ([`BALANCE_MEMORY`]).
-    done: Vec<f64>,
-    seconds: Vec<f64>,
     /// Each range's incoming pairs ([`collect_incoming`]; none for range 0),
     /// collected by the range itself, in its pair loop, after a cut.
     incoming: Vec<simd::PairList>,
@@ -1471,108 +1413,31 @@ impl Balance {
         Balance {
             ranges: vec![0, n],
             list: None,
-            pairs: Vec::new(),
-            done: Vec::new(),
-            seconds: Vec::new(),
             incoming: Vec::new(),
         }
     }
 
-    /// Cut the rows `0..n` again, into `parts` ranges, for the list `key`
-    /// (`row_start` as in the list), unless `ranges` was cut for it; true
-    /// when it cuts (each range then collects its incoming pairs). With the
-    /// same number of ranges as before, each one timed, the new list's
-    /// pairs weigh the seconds per unit of work of the old range they fall
-    /// in (relative to the mean, within [`RATE_CLAMP`]) and every boundary
-    /// moves halfway to the balanced cut of that work (a damped step:
-    /// the times are noisy); else the pairs count alike. The incoming work
-    /// per range is taken as the mean of the last cut's.
+    /// Cut the rows `0..n` again, into `parts` ranges of as many listed
+    /// pairs, for the list `key` (`row_start` as in the list), unless
+    /// `ranges` was cut for it; true when it cuts (each range then collects
+    /// its incoming pairs). The incoming work of a range is taken as the
+    /// mean of the last cut's.
     fn recut(&mut self, key: (u64, u64, usize), row_start: &[u32], n: usize, parts: usize) -> bool {
         if self.list == Some(key) {
             return false;
         }
-        let old = std::mem::take(&mut self.ranges);
-        let nr = old.len() - 1;
+        let nr = self.ranges.len() - 1;
         let extra = if nr > 1 && self.incoming.len() == nr {
             let k: usize = self.incoming[1..].iter().map(|l| l.pairs().len()).sum();
-            k as f64 / (nr - 1) as f64
+            (k / (nr - 1)) as u64
         } else {
-            0.0
+            0
         };
-        let timed = self.list.is_some_and(|l| l.2 == parts)
-            && nr > 1
-            && self.seconds.len() == nr
-            && self.done.len() == nr
-            && self
-                .seconds
-                .iter()
-                .zip(&self.done)
-                .all(|(&s, &w)| s > 0.0 && w > 0.0);
-        let rs = |i: usize| row_start[i] as f64;
-        if timed {
-            let mean = self.seconds.iter().sum::<f64>() / self.done.iter().sum::<f64>();
-            let rel: Vec<f64> = self
-                .seconds
-                .iter()
-                .zip(&self.done)
-                .map(|(s, w)| (s / w / mean).clamp(1.0 / RATE_CLAMP, RATE_CLAMP))
-                .collect();
-            // The weighted work before each old boundary.
-            let mut before = vec![0.0; nr + 1];
-            for r in 0..nr {
-                before[r + 1] = before[r] + rel[r] * (rs(old[r + 1]) - rs(old[r]));
-            }
-            let work_before = |i: usize| {
-                let r = (old.partition_point(|&b| b <= i) - 1).min(nr - 1);
-                before[r] + rel[r] * (rs(i) - rs(old[r]))
-            };
-            let mut ideal = Vec::with_capacity(parts + 1);
-            balanced_cut(n, parts, extra, work_before, &mut ideal);
-            if ideal.len() == old.len() {
-                // Halfway, in whole chunks: still strictly increasing.
-                self.ranges = old
-                    .iter()
-                    .zip(&ideal)
-                    .map(|(&a, &b)| (a + b) / 2 / PARTICLE_CHUNK * PARTICLE_CHUNK)
-                    .collect();
-                self.ranges[nr] = n;
-            } else {
-                self.ranges = ideal;
-            }
-        } else {
-            self.ranges = old;
-            balanced_cut(n, parts, extra, rs, &mut self.ranges);
-        }
-        let nr_new = self.ranges.len() - 1;
-        self.pairs.clear();
-        self.pairs
-            .extend(self.ranges.windows(2).map(|w| rs(w[1]) - rs(w[0])));
-        if nr_new == nr && self.done.len() == nr {
-            // The ranges moved little: keep half of what they measured.
-            self.done.iter_mut().for_each(|w| *w *= BALANCE_MEMORY);
-            self.seconds.iter_mut().for_each(|s| *s *= BALANCE_MEMORY);
-        } else {
-            self.done.clear();
-            self.done.resize(nr_new, 0.0);
-            self.seconds.clear();
-            self.seconds.resize(nr_new, 0.0);
-        }
-        self.incoming.resize_with(nr_new, simd::PairList::default);
+        row_ranges(row_start, n, parts, extra, &mut self.ranges);
+        self.incoming
+            .resize_with(self.ranges.len() - 1, simd::PairList::default);
         self.list = Some(key);
         true
-    }
-
-    /// After a timed pair loop: each range did its work once more (after a
-    /// cut, `collected` adds each range's incoming pairs to its work first).
-    fn count_step(&mut self, collected: bool) {
-        if collected {
-            for (w, l) in self.pairs.iter_mut().zip(&self.incoming).skip(1) {
-                *w += l.pairs().len() as f64;
-            }
-        }
-        for (d, w) in self.done.iter_mut().zip(&self.pairs) {
-            *d += w;
-        }
     }
 }
 
@@ -1679,9 +1544,9 @@ impl simd::PairSink for Incoming<'_> {
 
 /// The arrays of one or more consecutive ranges of the pair loop, each
 /// starting at the first range's start: `force` (from its first row),
-/// `f_pair` and `births` (from its first pair), `stats` (one per chunk),
-/// `halo` (`nb` buckets per range), and per range its incoming pairs and
-/// seconds ([`Balance`]).
+/// `f_pair` and `births` (from its first pair; `births` empty without
+/// contact tracking), `stats` (one per chunk), `halo` (`nb` buckets per
+/// range), and per range its incoming pairs ([`Balance`]).
 struct PairRun<'a> {
     force: &'a mut [[f64; 3]],
     f_pair: &'a mut [[f64; 3]],
@@ -1689,7 +1554,6 @@ struct PairRun<'a> {
     stats: &'a mut [PairStats],
     halo: &'a mut [Vec<Halo>],
     incoming: &'a mut [simd::PairList],
-    seconds: &'a mut [f64],
 }
 
 impl<'a> PairRun<'a> {
@@ -1702,7 +1566,6 @@ impl<'a> PairRun<'a> {
         let (s0, s1) = self.stats.split_at_mut(rows / PARTICLE_CHUNK);
         let (h0, h1) = self.halo.split_at_mut(ranges * nb);
         let (i0, i1) = self.incoming.split_at_mut(ranges);
-        let (t0, t1) = self.seconds.split_at_mut(ranges);
         (
             PairRun {
                 force: f0,
@@ -1711,7 +1574,6 @@ impl<'a> PairRun<'a> {
                 stats: s0,
                 halo: h0,
                 incoming: i0,
-                seconds: t0,
             },
             PairRun {
                 force: f1,
@@ -1720,7 +1582,6 @@ impl<'a> PairRun<'a> {
                 stats: s1,
                 halo: h1,
                 incoming: i1,
-                seconds: t1,
             },
         )
     }
@@ -1729,7 +1590,7 @@ impl<'a> PairRun<'a> {
 /// Pair forces of the rows `lo..hi`, one range (module docs, "Parallel
 /// determinism"): clear what needs it, the incoming pass (`r > 0`; its
 /// pairs collected first after a cut), then the range's rows chunk by
-/// chunk; timed with `ctx.timed`. `run` holds range `r`'s arrays.
+/// chunk. `run` holds range `r`'s arrays.
 fn pair_range<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     ctx: &PairCtx<'_, L>,
     r: usize,
@@ -1737,7 +1598,6 @@ fn pair_range<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
     hi: usize,
     run: PairRun<'_>,
 ) {
-    let t0 = ctx.timed.then(Instant::now);
     let PairRun {
         force,
         f_pair,
@@ -1745,7 +1605,6 @@ fn pair_range<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
         stats,
         halo,
         incoming,
-        seconds,
     } = run;
     let (n, block, rs) = (ctx.input.xr().len(), ctx.block, ctx.row_start);
     if ctx.clear {
@@ -1777,9 +1636,6 @@ fn pair_range<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
         } else {
             pair_rows::<L, TRACK, CLAMP, false>(ctx, rows, lo, end, force, halo, fp, b)
         };
-    }
-    if let Some(t0) = t0 {
-        seconds[0] += t0.elapsed().as_secs_f64();
     }
 }
 
@@ -2139,7 +1995,6 @@ impl Simulation {
             store,
             block: self.spec.force_block_particles,
             collect,
-            timed: nr > 1,
             clear: !self.force_zero,
         };
         self.force_zero = false;
@@ -2157,16 +2012,12 @@ impl Simulation {
             stats: &mut self.pair_stats[..n_chunks],
             halo: &mut self.halo[..nr * nb],
             incoming: &mut bal.incoming[..],
-            seconds: &mut bal.seconds[..],
         };
         let b = &bal.ranges;
         if ctx.clamped {
             pair_ranges::<L, TRACK, true>(&ctx, parallel, 0, b, run);
         } else {
             pair_ranges::<L, TRACK, false>(&ctx, parallel, 0, b, run);
-        }
-        if nr > 1 {
-            bal.count_step(collect);
         }
         let mut worst = PairStats::default();
         for s in &self.pair_stats[..n_chunks] {
@@ -2920,61 +2771,42 @@ mod tests {
         );
     }
 
-    /// The cut by counts gives each range as many pairs, the first range
-    /// `extra` more; a cut after timed steps moves each boundary halfway
-    /// to the balance of the measured seconds per pair, believing at most
-    /// `RATE_CLAMP` either way; and the sums carry half over.
+    /// The cut gives each range as many pairs, the first range `extra`
+    /// more; it cuts once per list and thread count, the extra work taken
+    /// from the last cut's incoming pairs.
     #[test]
-    fn a_cut_balances_pairs_then_moves_halfway_to_the_measured_balance() {
+    fn a_cut_gives_each_range_as_many_pairs_and_the_first_its_extra() {
         let n = 64 * PARTICLE_CHUNK;
         let row_start: Vec<u32> = (0..=n as u32).map(|i| 4 * i).collect();
         let mut b = Vec::new();
-        balanced_cut(n, 4, 0.0, |i| row_start[i] as f64, &mut b);
+        row_ranges(&row_start, n, 4, 0, &mut b);
         assert_eq!(b, [0, n / 4, n / 2, 3 * n / 4, n]);
         // Range 0 has `extra` pairs more than the others' own rows: (W, W
         // - e, W - e, W - e) with 4 W - 3 e the pairs.
-        let e = 4.0 * (4 * PARTICLE_CHUNK) as f64;
-        balanced_cut(n, 4, e, |i| row_start[i] as f64, &mut b);
+        let e = 4 * (4 * PARTICLE_CHUNK) as u64;
+        row_ranges(&row_start, n, 4, e, &mut b);
         assert_eq!(b[1], n / 4 + 3 * PARTICLE_CHUNK, "{b:?}");
+        // More ranges than chunks: one per chunk.
+        row_ranges(&row_start, 3 * PARTICLE_CHUNK, 8, 0, &mut b);
+        assert_eq!(b, [0, 128, 256, 384]);
 
         let mut bal = Balance::new(n);
         assert!(bal.recut((1, 0, 2), &row_start, n, 2));
         assert!(!bal.recut((1, 0, 2), &row_start, n, 2), "cut once per list");
-        assert_eq!(bal.ranges, [0, n / 2, n]);
-        bal.count_step(true);
-        assert_eq!(bal.done, [2.0 * n as f64, 2.0 * n as f64]);
-        // Range 0 took twice as long per pair (relative rates r0 = 4/3, r1
-        // = 2/3, attached to the rows): the balance r0 b = r0 (n/2 - b) +
-        // r1 n/2 lies at b = (r0 + r1) / (2 r0) n/2 = 3/8 n, and the
-        // boundary moves halfway there.
-        bal.seconds = vec![2.0, 1.0];
+        assert_eq!(
+            (&bal.ranges[..], bal.incoming.len()),
+            (&[0, n / 2, n][..], 2)
+        );
+        // Range 1 had 2 * 4 * 128 incoming pairs: the next cut gives range
+        // 0 a chunk more.
+        let e = bal.incoming[1].edit();
+        e.pair.resize(2 * 4 * PARTICLE_CHUNK, [0, 1]);
+        e.code.resize(2 * 4 * PARTICLE_CHUNK, 0);
+        drop(e);
         assert!(bal.recut((1, 1, 2), &row_start, n, 2));
-        let want = (n / 2 + 3 * n / 8) / 2;
-        assert!(
-            bal.ranges[1].abs_diff(want) <= PARTICLE_CHUNK,
-            "{:?} {want}",
-            bal.ranges
-        );
-        assert_eq!((bal.seconds[0], bal.seconds[1]), (1.0, 0.5), "half kept");
-        // Ten times slower counts as RATE_CLAMP: relative rates 1.5 and
-        // 1 / 1.5.
-        bal.ranges = vec![0, n / 2, n];
-        bal.pairs = vec![2.0 * n as f64; 2];
-        bal.done = vec![2.0 * n as f64; 2];
-        bal.seconds = vec![10.0, 1.0];
-        assert!(bal.recut((1, 2, 2), &row_start, n, 2));
-        let (r0, r1) = (RATE_CLAMP, 1.0 / RATE_CLAMP);
-        let b = (r0 + r1) / (2.0 * r0) * (n / 2) as f64;
-        let want = (n / 2 + b as usize) / 2;
-        assert!(
-            bal.ranges[1].abs_diff(want) <= PARTICLE_CHUNK,
-            "{:?} {want}",
-            bal.ranges
-        );
-        // A new number of ranges: by counts again, the sums cleared.
-        assert!(bal.recut((1, 2, 4), &row_start, n, 4));
-        assert_eq!(bal.ranges, [0, n / 4, n / 2, 3 * n / 4, n]);
-        assert!(bal.seconds.iter().chain(&bal.done).all(|&x| x == 0.0));
+        assert_eq!(bal.ranges, [0, n / 2 + PARTICLE_CHUNK, n]);
+        assert!(bal.recut((1, 1, 4), &row_start, n, 4), "a new thread count");
+        assert_eq!(bal.ranges.len(), 5);
     }
 
     /// The skin walk: a trial ends every `SKIN_TRIAL_BUILDS` builds; the
