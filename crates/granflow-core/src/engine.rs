@@ -1397,7 +1397,7 @@ fn row_ranges(row_start: &[u32], n: usize, parts: usize, extra: u64, bounds: &mu
 #[derive(Debug, Clone)]
 struct Balance {
     /// The ranges `ranges[r]..ranges[r + 1]` of the pair loop; the particle
-    /// passes start from the same ones.
+    /// passes sweep the same ones.
     ranges: Vec<usize>,
     /// The list (builds, inner filters) and the number of ranges asked for
     /// that `ranges` was cut for.
@@ -1427,7 +1427,8 @@ impl Balance {
             return false;
         }
         let nr = self.ranges.len() - 1;
-        let extra = if nr > 1 && self.incoming.len() == nr {
+        // (`incoming` has one list per range after every cut.)
+        let extra = if nr > 1 {
             let k: usize = self.incoming[1..].iter().map(|l| l.pairs().len()).sum();
             (k / (nr - 1)) as u64
         } else {
