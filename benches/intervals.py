@@ -36,36 +36,41 @@ def med(v):
     return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
 
 
-pool_cost, pool_sp = [], []
-for f in sys.argv[1:]:
-    rows = [json.loads(l) for l in open(f) if l.startswith('{') and 'summary' not in l]
-    # One dict per round; a file may hold several runs one after another
-    # (their round numbers start again), so a round ends when a scene and
-    # thread count comes back.
-    by, cur = [], {}
-    for r in rows:
-        key = (r['n_particles'], r['threads'])
-        if key in cur:
+def main():
+    pool_cost, pool_sp = [], []
+    for f in sys.argv[1:]:
+        rows = [json.loads(l) for l in open(f) if l.startswith('{') and 'summary' not in l]
+        # One dict per round; a file may hold several runs one after another
+        # (their round numbers start again), so a round ends when a scene and
+        # thread count comes back.
+        by, cur = [], {}
+        for r in rows:
+            key = (r['n_particles'], r['threads'])
+            if key in cur:
+                by.append(cur)
+                cur = {}
+            cur[key] = r['particle_steps_per_second']
+        if cur:
             by.append(cur)
-            cur = {}
-        cur[key] = r['particle_steps_per_second']
-    if cur:
-        by.append(cur)
-    ns = sorted({n for d in by for n, _ in d})
-    cost, sp = [], []
-    for d in by:
-        if len(ns) > 1 and (ns[0], 1) in d:
-            cost.append(d[(ns[0], 1)] / d[(ns[-1], 1)])
-        if (ns[-1], 2) in d:
-            sp.append(d[(ns[-1], 2)] / d[(ns[-1], 1)])
-    pool_cost += cost; pool_sp += sp
-    out = f"{f}: {len(by)} rounds"
-    if cost:
-        lo, hi, c = interval(cost); out += f"; cost {ns[0]}->{ns[-1]} median {med(cost):.3f} [{lo:.3f}, {hi:.3f}] ({100*c:.1f} %)"
-    if sp:
-        lo, hi, c = interval(sp); out += f"; 2 threads at {ns[-1]} median {med(sp):.3f} [{lo:.3f}, {hi:.3f}] ({100*c:.1f} %)"
-    print(out)
-for name, v in (("cost", pool_cost), ("2 threads", pool_sp)):
-    if v:
-        lo, hi, c = interval(v)
-        print(f"pooled {name}: {len(v)} rounds, median {med(v):.3f} [{lo:.3f}, {hi:.3f}] ({100*c:.1f} %)")
+        ns = sorted({n for d in by for n, _ in d})
+        cost, sp = [], []
+        for d in by:
+            if len(ns) > 1 and (ns[0], 1) in d:
+                cost.append(d[(ns[0], 1)] / d[(ns[-1], 1)])
+            if (ns[-1], 2) in d:
+                sp.append(d[(ns[-1], 2)] / d[(ns[-1], 1)])
+        pool_cost += cost; pool_sp += sp
+        out = f"{f}: {len(by)} rounds"
+        if cost:
+            lo, hi, c = interval(cost); out += f"; cost {ns[0]}->{ns[-1]} median {med(cost):.3f} [{lo:.3f}, {hi:.3f}] ({100*c:.1f} %)"
+        if sp:
+            lo, hi, c = interval(sp); out += f"; 2 threads at {ns[-1]} median {med(sp):.3f} [{lo:.3f}, {hi:.3f}] ({100*c:.1f} %)"
+        print(out)
+    for name, v in (("cost", pool_cost), ("2 threads", pool_sp)):
+        if v:
+            lo, hi, c = interval(v)
+            print(f"pooled {name}: {len(v)} rounds, median {med(v):.3f} [{lo:.3f}, {hi:.3f}] ({100*c:.1f} %)")
+
+
+if __name__ == "__main__":
+    main()
