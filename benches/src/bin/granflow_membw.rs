@@ -23,6 +23,9 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+/// The kernels, in the order of the output.
+const KERNELS: [&str; 4] = ["read", "read_fixed", "read_moving", "triad"];
+
 /// Sum of `x` in four running sums (so the loop is not one long chain of
 /// dependent additions).
 fn read(x: &[f64]) -> f64 {
@@ -136,7 +139,8 @@ fn main() {
         let b: Vec<f64> = (0..n_triad).map(|i| (i % 5) as f64).collect();
         let c: Vec<f64> = (0..n_triad).map(|i| (i % 3) as f64).collect();
         let mut a = vec![0.0f64; n_triad];
-        let mut gbs = vec![[Vec::new(), Vec::new()]; threads.len()];
+        // Per thread count, per kernel: GB/s of each round.
+        let mut gbs = vec![vec![Vec::new(); KERNELS.len()]; threads.len()];
         let mut sink = 0.0;
         for _ in 0..rounds {
             for (k, (&t, pool)) in threads.iter().zip(&pools).enumerate() {
@@ -150,6 +154,23 @@ fn main() {
                     };
                 });
                 gbs[k][0].push(8.0 * n_read as f64 / s / 1e9);
+                // The same parts, thread k always on part k, or the parts
+                // moved on by one thread every pass.
+                for (slot, moves) in [(1, false), (2, true)] {
+                    let mut pass = 0usize;
+                    let s = time_passes(seconds, || {
+                        let turn = if moves { pass } else { 0 };
+                        pass += 1;
+                        sink += pool
+                            .broadcast(|ctx| {
+                                let p = (ctx.index() + turn) % t;
+                                x.chunks(part).nth(p).map_or(0.0, read)
+                            })
+                            .iter()
+                            .sum::<f64>();
+                    });
+                    gbs[k][slot].push(8.0 * n_read as f64 / s / 1e9);
+                }
                 let part = n_triad.div_ceil(t).max(1);
                 let s = time_passes(seconds, || {
                     if t == 1 {
@@ -163,11 +184,14 @@ fn main() {
                             .for_each(|((a, b), c)| triad(a, b, c, 3.0));
                     });
                 });
-                gbs[k][1].push(24.0 * n_triad as f64 / s / 1e9);
+                gbs[k][3].push(24.0 * n_triad as f64 / s / 1e9);
             }
         }
         for (k, &t) in threads.iter().enumerate() {
-            for (kernel, v) in ["read", "triad"].iter().zip(&gbs[k]) {
+            for (kernel, v) in KERNELS.iter().zip(&gbs[k]) {
+                if t == 1 && kernel.starts_with("read_") {
+                    continue;
+                }
                 let obj = serde_json::json!({
                     "kernel": kernel,
                     "size_kib": kib,
