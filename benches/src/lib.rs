@@ -74,6 +74,31 @@ pub fn median_interval_rank(n: usize, level: f64) -> (usize, f64) {
     (k, coverage(k))
 }
 
+/// Median of `v` (not empty; any order).
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    if s.len() % 2 == 1 {
+        s[m]
+    } else {
+        0.5 * (s[m - 1] + s[m])
+    }
+}
+
+/// One rayon pool per entry of `threads`, with that many threads.
+pub fn thread_pools(threads: &[usize]) -> Vec<rayon::ThreadPool> {
+    threads
+        .iter()
+        .map(|&t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .expect("a thread pool")
+        })
+        .collect()
+}
+
 /// The interval of [`median_interval_rank`] for the values `v` (any order):
 /// `(low, high, coverage)`.
 pub fn median_interval(v: &[f64], level: f64) -> (f64, f64, f64) {
@@ -86,6 +111,12 @@ pub fn median_interval(v: &[f64], level: f64) -> (f64, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+    }
 
     #[test]
     fn side_for_gives_the_paper_box_and_count() {

@@ -62,17 +62,6 @@ fn time_passes(seconds: f64, mut pass: impl FnMut()) -> f64 {
     }
 }
 
-fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn list<T: std::str::FromStr>(flag: &str, s: &str) -> Vec<T> {
     let v: Option<Vec<T>> = s.split(',').map(|x| x.trim().parse().ok()).collect();
     match v {
@@ -121,15 +110,7 @@ fn main() {
         eprintln!("granflow-membw: --threads, --sizes-kib and --rounds must be positive, --seconds above 0");
         std::process::exit(2);
     }
-    let pools: Vec<rayon::ThreadPool> = threads
-        .iter()
-        .map(|&t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .expect("a thread pool")
-        })
-        .collect();
+    let pools = granflow_benches::thread_pools(&threads);
     for &kib in &sizes_kib {
         // Elements per array: `read` one array of the whole size, `triad`
         // three arrays of a third each.
@@ -155,8 +136,13 @@ fn main() {
                 });
                 gbs[k][0].push(8.0 * n_read as f64 / s / 1e9);
                 // The same parts, thread k always on part k, or the parts
-                // moved on by one thread every pass.
-                for (slot, moves) in [(1, false), (2, true)] {
+                // moved on by one thread every pass (several threads only).
+                let assignments = if t > 1 {
+                    &[(1, false), (2, true)][..]
+                } else {
+                    &[]
+                };
+                for &(slot, moves) in assignments {
                     let mut pass = 0usize;
                     let s = time_passes(seconds, || {
                         let turn = if moves { pass } else { 0 };
@@ -196,7 +182,7 @@ fn main() {
                     "kernel": kernel,
                     "size_kib": kib,
                     "threads": t,
-                    "gb_per_s": median(v),
+                    "gb_per_s": granflow_benches::median(v),
                     "rounds": v,
                 });
                 println!("{obj}");

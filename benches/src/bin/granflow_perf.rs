@@ -409,17 +409,6 @@ fn one(a: &Args, first: bool) -> Result<String> {
     Ok(out.to_string())
 }
 
-/// Median of `v` (not empty).
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    }
-}
-
 /// `--alternate`: every scene with every thread count, round after round,
 /// each run on a copy of the scene as built (see the module docs).
 fn alternate(a: &Args) -> Result<()> {
@@ -430,14 +419,7 @@ fn alternate(a: &Args) -> Result<()> {
             .map(|&n| granflow_benches::side_for(n, a.phi))
             .collect()
     };
-    let pools: Vec<rayon::ThreadPool> = (a.alternate.iter())
-        .map(|&t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .expect("thread pool")
-        })
-        .collect();
+    let pools = granflow_benches::thread_pools(&a.alternate);
     let blocks: Vec<Option<usize>> = if a.force_blocks.is_empty() {
         vec![a.force_block]
     } else {
@@ -495,7 +477,9 @@ fn alternate(a: &Args) -> Result<()> {
     }
     for k in 0..ns {
         for t in 0..nt {
-            let of = |f: &dyn Fn(&Vec<Vec<f64>>) -> f64| median(speed.iter().map(f).collect());
+            let of = |f: &dyn Fn(&Vec<Vec<f64>>) -> f64| {
+                granflow_benches::median(&speed.iter().map(f).collect::<Vec<_>>())
+            };
             let ci = |f: &dyn Fn(&Vec<Vec<f64>>) -> f64| {
                 let v: Vec<f64> = speed.iter().map(f).collect();
                 granflow_benches::median_interval(&v, 0.95)
