@@ -62,7 +62,9 @@
 //! scaling runs).
 //! Prints one JSON object per repetition: particles, steps, wall seconds,
 //! particle-steps/s, rebuilds, listed pairs, and tau*_xy, tau*_yy and the
-//! coordination averaged over the samples after `--avg-from-strain`.
+//! coordination averaged over the samples after `--avg-from-strain`; with
+//! `--track`, the contacts ended and their summed durations in steps
+//! (`contacts_ended`, `contact_steps_ended`, over every sample).
 
 use std::io::Write;
 
@@ -386,6 +388,13 @@ fn one(a: &Args, first: bool) -> Result<String> {
     let txy = mean(&|x| (x.kinetic.xy + x.contact.xy) * scale);
     let tyy = mean(&|x| (x.kinetic.yy + x.contact.yy) * scale);
     let z = mean(&|x| x.coordination);
+    // Contacts ended and their summed durations (steps) over every sample,
+    // with `--track`: exact integers, to compare builds bit for bit.
+    let ended = a.track.then(|| {
+        let all = sim.samples().iter();
+        let count: u64 = all.clone().map(|x| x.ended_contacts).sum();
+        (count, all.map(|x| x.ended_contact_steps).sum::<u64>())
+    });
     let out = serde_json::json!({
         "engine": "granflow",
         "law": a.law, "phi": a.phi, "s": a.s, "side": a.side,
@@ -400,6 +409,8 @@ fn one(a: &Args, first: bool) -> Result<String> {
         "inner_filters": sim.inner_filters(),
         "avg_samples": tail.len(),
         "tau_xy": txy, "tau_yy": tyy, "coordination": z,
+        "contacts_ended": ended.map(|e| e.0),
+        "contact_steps_ended": ended.map(|e| e.1),
         "shear_rate_per_s": run.shear_rate_per_s,
         "max_overlap_over_radius": a.max_overlap, "mono": a.mono,
         "law_k": law.stiffness(), "law_c": law.damping(),

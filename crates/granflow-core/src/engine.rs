@@ -936,8 +936,10 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: boo
             o[1] += f[1];
             o[2] += f[2];
         }
-        if TRACK {
-            let touching = !CLAMP || raw > 0.0;
+        // (Without clamping every pair within reach touches, and
+        // [`contact_births`] has set its birth already.)
+        if TRACK && CLAMP {
+            let touching = raw > 0.0;
             let b = &mut self.births[q];
             if touching {
                 if *b == NO_CONTACT {
@@ -1045,18 +1047,11 @@ fn pair_rows_with<
             .expect("PAIR_BLOCK entries");
         let n_new = simd::reach_hits(ctx.simd, &input, start..end, free);
         if TRACK {
-            // Contacts that ended by separation (rare: predictable).
             let hits = &buf[carry..carry + n_new];
-            let mut h = 0;
-            for (q, b) in sink.births.iter_mut().enumerate().take(end).skip(start) {
-                let hit = h < n_new && hits[h] as usize == q;
-                h += hit as usize;
-                if !hit && *b != NO_CONTACT {
-                    sink.ended += 1;
-                    sink.ended_steps += ctx.step - *b;
-                    *b = NO_CONTACT;
-                }
-            }
+            let (e, s) =
+                contact_births::<CLAMP>(&mut sink.births[start..end], start, hits, ctx.step);
+            sink.ended += e;
+            sink.ended_steps += s;
         }
         // Pass 2: the forces of the pairs within reach, scattered in pair
         // order (whole quads, and the rest at the last block).
@@ -1090,6 +1085,48 @@ fn pair_rows_with<
         (st.worst, st.worst_pair) = worst_overlap(ctx, rows);
     }
     st
+}
+
+/// Contact births of one block of pairs (`births`, the pairs from `start`
+/// of the chunk; `hits`, ascending, the chunk indices of those within
+/// reach): a pair out of reach ends its contact, if any (birth set to
+/// [`NO_CONTACT`]); without `CLAMP` a pair within reach touches, and a new
+/// contact is born at `step`. With `CLAMP` the pairs within reach are left
+/// to the force pass (touching only with a positive raw force). Returns
+/// the contacts ended and their summed durations in steps (integers, so
+/// their order does not matter). Branch-free over the block: whether a
+/// pair is within reach is close to a coin toss in a dense flow.
+fn contact_births<const CLAMP: bool>(
+    births: &mut [u64],
+    start: usize,
+    hits: &[u32],
+    step: u64,
+) -> (u64, u64) {
+    let mut within = [false; PAIR_BLOCK];
+    let within = &mut within[..births.len()];
+    for &q in hits {
+        within[q as usize - start] = true;
+    }
+    let (mut ended, mut steps) = (0u64, 0u64);
+    for (b, &hit) in births.iter_mut().zip(within.iter()) {
+        let old = *b;
+        let was = old != NO_CONTACT;
+        let ends = was & !hit;
+        ended += ends as u64;
+        steps += if ends { step - old } else { 0 };
+        *b = match (hit, CLAMP) {
+            (false, _) => NO_CONTACT,
+            (true, true) => old,
+            (true, false) => {
+                if was {
+                    old
+                } else {
+                    step
+                }
+            }
+        };
+    }
+    (ended, steps)
 }
 
 /// The largest overlap over the smaller radius among the pairs of `rows`
@@ -2650,6 +2687,74 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`contact_births`] gives the births and ended contacts of a pair by
+    /// pair merge of the hits with the births (the scheme before round 19):
+    /// out of reach ends a contact; within reach (unclamped) keeps it or
+    /// starts one at this step; clamped leaves the pairs within reach to the
+    /// force pass.
+    #[test]
+    fn contact_births_agree_with_a_pair_by_pair_merge() {
+        fn merge(
+            births: &mut [u64],
+            start: usize,
+            hits: &[u32],
+            step: u64,
+            clamp: bool,
+        ) -> (u64, u64) {
+            let (mut ended, mut steps, mut h) = (0, 0, 0);
+            for (k, b) in births.iter_mut().enumerate() {
+                let hit = h < hits.len() && hits[h] as usize == start + k;
+                h += hit as usize;
+                if !hit {
+                    if *b != NO_CONTACT {
+                        ended += 1;
+                        steps += step - *b;
+                    }
+                    *b = NO_CONTACT;
+                } else if !clamp && *b == NO_CONTACT {
+                    *b = step;
+                }
+            }
+            (ended, steps)
+        }
+        let mut rng = Rng::new(19);
+        let mut changed = [0usize; 2];
+        for trial in 0..400 {
+            let clamp = trial % 2 == 1;
+            let start = rng.below(3 * PAIR_BLOCK);
+            let len = rng.below(PAIR_BLOCK + 1);
+            let step = 1000 + rng.below(1000) as u64;
+            let births: Vec<u64> = (0..len)
+                .map(|_| {
+                    if rng.uniform() < 0.5 {
+                        NO_CONTACT
+                    } else {
+                        rng.below(1000) as u64
+                    }
+                })
+                .collect();
+            let hits: Vec<u32> = (0..len)
+                .filter(|_| rng.uniform() < 0.45)
+                .map(|k| (start + k) as u32)
+                .collect();
+            let (mut a, mut b) = (births.clone(), births.clone());
+            let got = if clamp {
+                contact_births::<true>(&mut a, start, &hits, step)
+            } else {
+                contact_births::<false>(&mut a, start, &hits, step)
+            };
+            assert_eq!(
+                got,
+                merge(&mut b, start, &hits, step, clamp),
+                "trial {trial}"
+            );
+            assert_eq!(a, b, "trial {trial}");
+            changed[clamp as usize] += (a != births) as usize;
+        }
+        // Both variants were exercised on blocks whose births changed.
+        assert!(changed[0] > 150 && changed[1] > 150, "{changed:?}");
+    }
 
     /// The AVX2 "gather, kick, kick, drift" pass ([`simd::gather_kick_drift`])
     /// and the scalar loop of [`particle_pass`] give the same bits, and both
