@@ -879,7 +879,7 @@ struct Scatter<'a, const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, co
     force: &'a mut [[f64; 3]],
     halo: &'a mut [Vec<Halo>],
     f_pair: &'a mut [[f64; 3]],
-    births: &'a mut [u64],
+    births: Births<'a>,
     /// Contacts ended (with `TRACK`).
     ended: u64,
     ended_steps: u64,
@@ -940,7 +940,7 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: boo
         // [`contact_births`] has set its birth already.)
         if TRACK && CLAMP {
             let touching = raw > 0.0;
-            let b = &mut self.births[q];
+            let b = &mut self.births.step[q];
             if touching {
                 if *b == NO_CONTACT {
                     *b = self.step;
@@ -950,6 +950,7 @@ impl<const TRACK: bool, const CLAMP: bool, const BLOCKED: bool, const STORE: boo
                 self.ended_steps += self.step - *b;
                 *b = NO_CONTACT;
             }
+            self.births.touch[q] = touching as u8;
         }
     }
 }
@@ -980,7 +981,7 @@ fn pair_rows<L: NormalLaw, const TRACK: bool, const CLAMP: bool, const BLOCKED: 
     force: &mut [[f64; 3]],
     halo: &mut [Vec<Halo>],
     f_pair: &mut [[f64; 3]],
-    births: &mut [u64],
+    births: Births<'_>,
 ) -> PairStats {
     if ctx.store {
         pair_rows_with::<L, TRACK, CLAMP, BLOCKED, true>(
@@ -1009,7 +1010,7 @@ fn pair_rows_with<
     force: &mut [[f64; 3]],
     halo: &mut [Vec<Halo>],
     f_pair: &mut [[f64; 3]],
-    births: &mut [u64],
+    births: Births<'_>,
 ) -> PairStats {
     let p0 = ctx.row_start[rows.start] as usize;
     let p_end = ctx.row_start[rows.end] as usize;
@@ -1048,8 +1049,8 @@ fn pair_rows_with<
         let n_new = simd::reach_hits(ctx.simd, &input, start..end, free);
         if TRACK {
             let hits = &buf[carry..carry + n_new];
-            let (e, s) =
-                contact_births::<CLAMP>(&mut sink.births[start..end], start, hits, ctx.step);
+            let b = sink.births.part(start..end);
+            let (e, s) = contact_births::<CLAMP>(b, start, hits, ctx.step);
             sink.ended += e;
             sink.ended_steps += s;
         }
@@ -1087,44 +1088,92 @@ fn pair_rows_with<
     st
 }
 
+/// The contact births of a run of listed pairs: the step at which each
+/// pair's contact began ([`NO_CONTACT`] if it has none), and one flag per
+/// pair, 1 when it has one. The flags hold what the steps say in a byte
+/// instead of eight, so that a block of pairs finds what changed without
+/// reading the steps (a contact lasts tens of steps).
+#[derive(Default)]
+struct Births<'a> {
+    step: &'a mut [u64],
+    touch: &'a mut [u8],
+}
+
+impl<'a> Births<'a> {
+    fn len(&self) -> usize {
+        self.step.len()
+    }
+
+    /// The first `k` pairs, and the rest.
+    fn split_at(self, k: usize) -> (Births<'a>, Births<'a>) {
+        let (s0, s1) = self.step.split_at_mut(k);
+        let (t0, t1) = self.touch.split_at_mut(k);
+        (
+            Births {
+                step: s0,
+                touch: t0,
+            },
+            Births {
+                step: s1,
+                touch: t1,
+            },
+        )
+    }
+
+    /// The pairs `range`.
+    fn part(&mut self, range: std::ops::Range<usize>) -> Births<'_> {
+        Births {
+            step: &mut self.step[range.clone()],
+            touch: &mut self.touch[range],
+        }
+    }
+}
+
 /// Contact births of one block of pairs (`births`, the pairs from `start`
 /// of the chunk; `hits`, ascending, the chunk indices of those within
-/// reach): a pair out of reach ends its contact, if any (birth set to
-/// [`NO_CONTACT`]); without `CLAMP` a pair within reach touches, and a new
-/// contact is born at `step`. With `CLAMP` the pairs within reach are left
-/// to the force pass (touching only with a positive raw force). Returns
-/// the contacts ended and their summed durations in steps (integers, so
-/// their order does not matter). Branch-free over the block: whether a
-/// pair is within reach is close to a coin toss in a dense flow.
+/// reach): a pair out of reach ends its contact, if any; without `CLAMP`
+/// a pair within reach touches, and a new contact is born at `step`. With
+/// `CLAMP` the pairs within reach are left to the force pass (touching only
+/// with a positive raw force). Returns the contacts ended and their summed
+/// durations in steps (integers, so their order does not matter). The
+/// block marks its hits, compares the marks with the flags eight pairs at
+/// a time, and visits only the pairs whose state changed.
 fn contact_births<const CLAMP: bool>(
-    births: &mut [u64],
+    b: Births<'_>,
     start: usize,
     hits: &[u32],
     step: u64,
 ) -> (u64, u64) {
-    let mut within = [false; PAIR_BLOCK];
-    let within = &mut within[..births.len()];
+    let n = b.len();
+    let mut within = [0u8; PAIR_BLOCK];
+    let within = &mut within[..n];
     for &q in hits {
-        within[q as usize - start] = true;
+        within[q as usize - start] = 1;
     }
     let (mut ended, mut steps) = (0u64, 0u64);
-    for (b, &hit) in births.iter_mut().zip(within.iter()) {
-        let old = *b;
-        let was = old != NO_CONTACT;
-        let ends = was & !hit;
-        ended += ends as u64;
-        steps += if ends { step - old } else { 0 };
-        *b = match (hit, CLAMP) {
-            (false, _) => NO_CONTACT,
-            (true, true) => old,
-            (true, false) => {
-                if was {
-                    old
-                } else {
-                    step
+    let mut k = 0;
+    while k < n {
+        let e = (k + 8).min(n);
+        let same = match (within[k..e].try_into(), (&b.touch[k..e]).try_into()) {
+            (Ok(w), Ok(t)) => u64::from_ne_bytes(w) == u64::from_ne_bytes(t),
+            _ => within[k..e] == b.touch[k..e],
+        };
+        if !same {
+            let pairs = within[k..e].iter().zip(&mut b.touch[k..e]);
+            for ((&hit, flag), born) in pairs.zip(&mut b.step[k..e]) {
+                let (hit, had) = (hit != 0, *flag != 0);
+                if had && !hit {
+                    ended += 1;
+                    steps += step - *born;
+                    *born = NO_CONTACT;
+                    *flag = 0;
+                } else if hit && !had && !CLAMP {
+                    *born = step;
+                    *flag = 1;
                 }
             }
-        };
+        }
+        k = e;
     }
     (ended, steps)
 }
@@ -1588,7 +1637,7 @@ impl simd::PairSink for Incoming<'_> {
 struct PairRun<'a> {
     force: &'a mut [[f64; 3]],
     f_pair: &'a mut [[f64; 3]],
-    births: &'a mut [u64],
+    births: Births<'a>,
     stats: &'a mut [PairStats],
     halo: &'a mut [Vec<Halo>],
     incoming: &'a mut [simd::PairList],
@@ -1600,7 +1649,8 @@ impl<'a> PairRun<'a> {
     fn split(self, ranges: usize, rows: usize, pairs: usize, nb: usize) -> (Self, Self) {
         let (f0, f1) = self.force.split_at_mut(rows);
         let (p0, p1) = self.f_pair.split_at_mut(pairs);
-        let (b0, b1) = self.births.split_at_mut(pairs.min(self.births.len()));
+        let nbirths = pairs.min(self.births.len());
+        let (b0, b1) = self.births.split_at(nbirths);
         let (s0, s1) = self.stats.split_at_mut(rows / PARTICLE_CHUNK);
         let (h0, h1) = self.halo.split_at_mut(ranges * nb);
         let (i0, i1) = self.incoming.split_at_mut(ranges);
@@ -1666,7 +1716,7 @@ fn pair_range<L: NormalLaw, const TRACK: bool, const CLAMP: bool>(
         let len = (rs[rows.end] - rs[rows.start]) as usize;
         let (fp, f_tail) = std::mem::take(&mut f_rest).split_at_mut(len);
         f_rest = f_tail;
-        let (b, b_tail) = std::mem::take(&mut b_rest).split_at_mut(if TRACK { len } else { 0 });
+        let (b, b_tail) = std::mem::take(&mut b_rest).split_at(if TRACK { len } else { 0 });
         b_rest = b_tail;
         let end = direct_end(first, block, n);
         *st = if blocked {
@@ -1761,6 +1811,12 @@ pub struct Simulation {
     /// ([`GATHER_KICK_DRIFT`]) clears what it reads, so the next pair pass
     /// need not clear the array itself.
     force_zero: bool,
+    /// With contact tracking, one flag per listed pair: 1 when its birth
+    /// (`NeighborList` births) is set ([`Births`]); made from the births
+    /// again whenever the list changes (`touch_list`).
+    touch: Vec<u8>,
+    /// The list (builds, inner filters) that `touch` was made for.
+    touch_list: Option<(u64, u64)>,
     /// Halo buckets, `[range][target block]` flattened.
     halo: Vec<Vec<Halo>>,
     /// The ranges of the pair loop and the particle passes (module docs,
@@ -1835,6 +1891,8 @@ impl Simulation {
             f_pair: Vec::new(),
             force: Vec::new(),
             force_zero: false,
+            touch: Vec::new(),
+            touch_list: None,
             halo: Vec::new(),
             balance: Balance::new(run.n_particles),
             shift: [[0.0; 4]; IMAGE_TABLE],
@@ -2036,7 +2094,21 @@ impl Simulation {
             clear: !self.force_zero,
         };
         self.force_zero = false;
-        let births: &mut [u64] = if TRACK { &mut self.nl.birth } else { &mut [] };
+        let births = if TRACK {
+            let list = (self.nl.rebuilds(), self.nl.inner_filters());
+            if self.touch_list != Some(list) || self.touch.len() != self.nl.birth.len() {
+                self.touch.clear();
+                let flags = self.nl.birth.iter().map(|&b| (b != NO_CONTACT) as u8);
+                self.touch.extend(flags);
+                self.touch_list = Some(list);
+            }
+            Births {
+                step: &mut self.nl.birth,
+                touch: &mut self.touch,
+            }
+        } else {
+            Births::default()
+        };
         let nb = n.div_ceil(ctx.block);
         self.halo.resize_with(nr * nb, Vec::new);
         // (A new length only with a new particle count, and then
@@ -2689,7 +2761,8 @@ mod tests {
     use super::*;
 
     /// [`contact_births`] gives the births and ended contacts of a pair by
-    /// pair merge of the hits with the births (the scheme before round 19):
+    /// pair merge of the hits with the births (the scheme before round 19),
+    /// and keeps the flags equal to what the births say:
     /// out of reach ends a contact; within reach (unclamped) keeps it or
     /// starts one at this step; clamped leaves the pairs within reach to the
     /// force pass.
@@ -2739,17 +2812,23 @@ mod tests {
                 .map(|k| (start + k) as u32)
                 .collect();
             let (mut a, mut b) = (births.clone(), births.clone());
-            let got = if clamp {
-                contact_births::<true>(&mut a, start, &hits, step)
-            } else {
-                contact_births::<false>(&mut a, start, &hits, step)
+            let flags =
+                |v: &[u64]| -> Vec<u8> { v.iter().map(|&t| (t != NO_CONTACT) as u8).collect() };
+            let mut touch = flags(&a);
+            let run = Births {
+                step: &mut a,
+                touch: &mut touch,
             };
-            assert_eq!(
-                got,
-                merge(&mut b, start, &hits, step, clamp),
-                "trial {trial}"
-            );
+            let got = if clamp {
+                contact_births::<true>(run, start, &hits, step)
+            } else {
+                contact_births::<false>(run, start, &hits, step)
+            };
+            let want = merge(&mut b, start, &hits, step, clamp);
+            assert_eq!(got, want, "trial {trial}");
             assert_eq!(a, b, "trial {trial}");
+            // The flags still say which pairs have a birth.
+            assert_eq!(touch, flags(&a), "trial {trial}");
             changed[clamp as usize] += (a != births) as usize;
         }
         // Both variants were exercised on blocks whose births changed.
