@@ -88,6 +88,17 @@
 //! round 15). The particle updates are independent of each other and their
 //! statistics are reduced in chunk order: the same bits either way.
 //!
+//! # Contact durations
+//! With [`SimulationSpec::track_contact_durations`] every listed pair
+//! keeps the step its contact began ([`NO_CONTACT`] if none) and a byte
+//! saying whether it has one ([`Births`]). Each block of the pair loop
+//! compares its within-reach marks with those bytes eight pairs at a time
+//! and visits only the pairs whose contact began or ended
+//! ([`contact_births`]); an ended contact adds its duration to the chunk's
+//! statistics. The births move with their pairs at every list change
+//! ([`NeighborList`](crate::neighbor::NeighborList) `renumber`, the inner
+//! filter), and the bytes are made again from them.
+//!
 //! # Balance
 //! The pair loop's ranges are cut again whenever the list changes (a
 //! build or an inner filter, about every ten steps at 1e5 grains;
