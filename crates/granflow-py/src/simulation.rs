@@ -58,6 +58,16 @@ pub enum Failure {
     Panic(String),
 }
 
+/// Run `f` on a worker thread of rayon's global pool while the calling
+/// thread waits (`rayon::scope` from outside the pool). The engine's
+/// parallel phases then start on a worker, as they do inside the pool of
+/// `granflow run`, instead of each one handing its work from the Python
+/// thread to the pool and waiting to be woken (two thread switches per
+/// phase, two or more phases per step).
+pub fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| f())
+}
+
 /// Run `f`, turning a panic into [`Failure::Panic`] (module docs: why).
 pub fn guarded<T>(f: impl FnOnce() -> granflow_core::Result<T>) -> Result<T, Failure> {
     match catch_unwind(AssertUnwindSafe(f)) {
@@ -345,7 +355,7 @@ impl Simulation {
             None => CoreSimulation::new(spec),
             Some((_, bytes)) => CoreSimulation::resume(spec, bytes),
         };
-        match py.detach(|| guarded(make)) {
+        match py.detach(|| guarded(|| on_pool(make))) {
             Ok(inner) => Ok(Simulation {
                 inner,
                 case,
@@ -403,7 +413,7 @@ impl Simulation {
             let n = chunk.min(target - self.inner.steps());
             let t0 = Instant::now();
             let inner = &mut self.inner;
-            match py.detach(|| guarded(|| inner.step(n))) {
+            match py.detach(|| guarded(|| on_pool(|| inner.step(n)))) {
                 Ok(()) => {}
                 Err(Failure::Core(e)) => return Err(to_py_err(e)),
                 Err(Failure::Panic(m)) => {
