@@ -1,7 +1,8 @@
 //! One full step (criterion; short groups) of the paper's scene: every law
 //! at phi = 0.4, 0.6, 0.65 and S = 1e-3, 10^-0.5 with N ~ 1e3, and the
 //! linear law at phi = 0.6, S = 0.01 with N ~ 1e3, 1e4, 1e5 on 1 and 2
-//! threads. Throughput = particle-steps (one step of one particle).
+//! threads, and the same scene untracked and with contact durations tracked
+//! at N ~ 1e3 and 1e5. Throughput = particle-steps (one step of one particle).
 //! The engine defaults apply: the adaptive skin, and one thread below
 //! `PARALLEL_MIN_PARTICLES` (20,000) grains, so the two-thread runs at
 //! N ~ 1e3 and 1e4 step on one thread, as `granflow run` would.
@@ -74,5 +75,27 @@ fn scaling(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, grid, scaling);
+/// What tracking contact durations costs (every case of the paper tracks
+/// them): the linear law at phi = 0.6, S = 0.01 with N ~ 1e3 and 1e5, one
+/// thread, untracked and tracked.
+fn tracking(c: &mut Criterion) {
+    let mut g = c.benchmark_group("step_tracking");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(200))
+        .measurement_time(Duration::from_secs(2));
+    for n in [1e3, 1e5] {
+        let side = granflow_benches::side_for(n, 0.6);
+        for track in [false, true] {
+            let mut spec =
+                granflow_benches::scene(granflow_benches::law("linear").unwrap(), 0.6, 0.01, side);
+            spec.track_contact_durations = track;
+            let sim = Simulation::new(spec).unwrap();
+            let name = if track { "tracked" } else { "untracked" };
+            bench_sim(&mut g, BenchmarkId::new(name, sim.n_particles()), sim, 1);
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, grid, scaling, tracking);
 criterion_main!(benches);
