@@ -31,7 +31,7 @@
 //! (the first sum interleaved with the second as the pairs come). On T
 //! threads the rows are cut into [`RANGES_PER_THREAD`] T ranges of whole
 //! chunks with about as much work each ([`row_ranges`], "Balance" below;
-//! rayon runs them, a thread done first taking a waiting range). A range
+//! rayon runs them). A range
 //! skips the j side of a direct pair whose j lies past its end; the range
 //! that holds j computes those pairs again first, in pair order (its
 //! *incoming* pass over the rows of the block before its start,
@@ -179,13 +179,14 @@ pub const PARTICLE_CHUNK: usize = 128;
 /// boundary recomputes about 4,100 of the 344,000 listed pairs (1.2 %).
 pub const FORCE_BLOCK_PARTICLES: usize = 4096;
 /// Ranges of rows per thread of a parallel step (module docs, "Parallel
-/// determinism"): with two, a thread that finishes first takes a range
-/// still waiting (rayon's work stealing), for a range boundary's incoming
-/// pass (about 1.2 % of the listed pairs at 1e5 grains each). On this shared VM one
-/// range per thread measured 1.34x one thread at 1e5 against 1.66x with
-/// two (in-process alternation from the checkpoint; docs/performance.md,
-/// round 16).
-pub const RANGES_PER_THREAD: usize = 2;
+/// determinism"). Every range boundary costs an incoming pass (about 1.2 %
+/// of the listed pairs at 1e5 grains); a second range per thread would let
+/// a thread that finishes first take a range still waiting (rayon's work
+/// stealing), but that bought nothing here: at 1e5 on two threads one range
+/// per thread ran 1.4–2.6 % faster than two on a quiet host, and no slower
+/// with another process taking 20 % or 50 % of one CPU (separate
+/// processes, alternated; docs/performance.md, round 20).
+pub const RANGES_PER_THREAD: usize = 1;
 /// Fewest particles for which a step uses several threads: below, the
 /// pool's overhead dominates the work of a range (measured on 2 cores with
 /// round 5's force blocks: 2 threads 1.02x one thread at 1e4; 1.46x at 3e4;
@@ -2904,7 +2905,7 @@ mod tests {
         assert_eq!(bad.2, run(false, &force).2);
     }
 
-    /// In blocks of 128 particles on two threads (four ranges) a sheared
+    /// In blocks of 128 particles on four threads (four ranges) a sheared
     /// box uses every way a pair force reaches its second grain: direct
     /// pairs into the next block, direct pairs left to the incoming pass of
     /// the next range, and halo entries (periodic and Lees-Edwards images);
@@ -2920,7 +2921,7 @@ mod tests {
         spec.force_block_particles = 128;
         spec.parallel_min_particles = 0;
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
+            .num_threads(4)
             .build()
             .unwrap();
         let sim = pool.install(|| {

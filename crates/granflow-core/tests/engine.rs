@@ -308,24 +308,28 @@ fn run_in_pool(threads: usize, block: usize) -> (Vec<u64>, Vec<u64>) {
 }
 
 #[test]
-fn same_bits_for_one_and_two_threads_and_repeated_runs() {
+fn same_bits_for_one_to_four_threads_and_repeated_runs() {
     // One force block (the whole box), then blocks of 128 particles: 5
     // blocks, so pairs reach into the next block and, across the
     // Lees-Edwards and periodic images, into later ones (halo entries);
-    // on two and three threads direct pairs cross the ranges' ends (the
-    // incoming passes).
+    // on two to four threads (one range each) direct pairs cross the
+    // ranges' ends (the incoming passes).
     for block in [granflow_core::engine::FORCE_BLOCK_PARTICLES, 128] {
         let (s1, x1) = run_in_pool(1, block);
         let (s2, x2) = run_in_pool(2, block);
         let (s3, x3) = run_in_pool(2, block);
         // Three threads: three ranges, one shorter than a block.
         let (s4, x4) = run_in_pool(3, block);
+        // Four: the ranges halved twice on the pool.
+        let (s5, x5) = run_in_pool(4, block);
         assert_eq!(s1, s2, "block {block}");
         assert_eq!(x1, x2, "block {block}");
         assert_eq!(s2, s3, "block {block}");
         assert_eq!(x2, x3, "block {block}");
         assert_eq!(s1, s4, "block {block}");
         assert_eq!(x1, x4, "block {block}");
+        assert_eq!(s1, s5, "block {block}");
+        assert_eq!(x1, x5, "block {block}");
     }
 }
 
