@@ -105,7 +105,12 @@
 //! [`Balance::recut`]), each with as many listed pairs plus, after the
 //! first, its incoming pairs (as many as the last cut's ranges had on
 //! average). Each range collects its own incoming pairs after a cut, on
-//! its thread ([`collect_incoming`]). How the work is shared never changes
+//! its thread ([`collect_incoming`]). The particle passes, whose work is
+//! per grain, are cut into as many ranges of as many grains
+//! ([`grain_ranges`]): the rows of the first grains list the pairs across
+//! the periodic image of the slowest index, so a cut by pairs leaves the
+//! last range about 4 % more grains at 1e5, and its thread the particle
+//! pass's wait (docs/performance.md, round 20). How the work is shared never changes
 //! a bit (above); only how long the threads wait for each other. A cut by
 //! the measured time of each range, and particle passes split finer so
 //! that the threads could steal parts of ranges, halved the time a thread
@@ -1417,9 +1422,9 @@ impl<'a> RangeRun<'a> {
 
 /// `f(arrays of the range)` for each range `bounds[r]..bounds[r + 1]`,
 /// last range first (module docs, "Sweep directions"); with `parallel` on
-/// the rayon pool, split where [`pair_ranges`] splits: at the top the
+/// the rayon pool, split as [`pair_ranges`] splits: at the top the
 /// lower half goes to the calling thread, as in the pair loop (so with two
-/// threads each thread sweeps back over the range its pair loop just
+/// threads each thread sweeps back over about the range its pair loop just
 /// swept), below that the upper half (each thread's ranges last first).
 fn sweep_back<F: Fn(RangeRun<'_>) + Sync>(
     run: RangeRun<'_>,
@@ -1489,14 +1494,31 @@ fn row_ranges(row_start: &[u32], n: usize, parts: usize, extra: u64, bounds: &mu
     bounds.push(n);
 }
 
+/// Cut the grains `0..n` into `parts` ranges of as many whole chunks of
+/// [`PARTICLE_CHUNK`] (the work of a particle pass is per grain; the pair
+/// loop's ranges, [`row_ranges`], hold as many pairs, and the rows of the
+/// first grains, which list the pairs across the periodic image of the
+/// slowest index, hold more pairs each). `bounds` gets the boundaries,
+/// first 0, last n.
+fn grain_ranges(n: usize, parts: usize, bounds: &mut Vec<usize>) {
+    let chunks = n.div_ceil(PARTICLE_CHUNK);
+    let parts = parts.clamp(1, chunks.max(1));
+    bounds.clear();
+    bounds.extend((0..parts).map(|t| t * chunks / parts * PARTICLE_CHUNK));
+    bounds.push(n);
+}
+
 /// How the rows are shared among threads (module docs, "Balance"): the
-/// ranges of the pair loop and each range's incoming pairs. Only the work
-/// moves with it, never a bit of any result.
+/// ranges of the pair loop and each range's incoming pairs, and the ranges
+/// of the particle passes. Only the work moves with it, never a bit of any
+/// result.
 #[derive(Debug, Clone)]
 struct Balance {
-    /// The ranges `ranges[r]..ranges[r + 1]` of the pair loop; the particle
-    /// passes sweep the same ones.
+    /// The ranges `ranges[r]..ranges[r + 1]` of the pair loop.
     ranges: Vec<usize>,
+    /// The ranges of the particle passes, as many for as many threads
+    /// ([`grain_ranges`]).
+    grains: Vec<usize>,
     /// The list (builds, inner filters) and the number of ranges asked for
     /// that `ranges` was cut for.
     list: Option<(u64, u64, usize)>,
@@ -1510,6 +1532,7 @@ impl Balance {
     fn new(n: usize) -> Self {
         Balance {
             ranges: vec![0, n],
+            grains: vec![0, n],
             list: None,
             incoming: Vec::new(),
         }
@@ -1519,7 +1542,8 @@ impl Balance {
     /// pairs, for the list `key` (`row_start` as in the list), unless
     /// `ranges` was cut for it; true when it cuts (each range then collects
     /// its incoming pairs). The incoming work of a range is taken as the
-    /// mean of the last cut's.
+    /// mean of the last cut's. The particle passes get `parts` ranges of
+    /// as many grains.
     fn recut(&mut self, key: (u64, u64, usize), row_start: &[u32], n: usize, parts: usize) -> bool {
         if self.list == Some(key) {
             return false;
@@ -1533,6 +1557,7 @@ impl Balance {
             0
         };
         row_ranges(row_start, n, parts, extra, &mut self.ranges);
+        grain_ranges(n, parts, &mut self.grains);
         self.incoming
             .resize_with(self.ranges.len() - 1, simd::PairList::default);
         self.list = Some(key);
@@ -2175,8 +2200,8 @@ impl Simulation {
         Ok(())
     }
 
-    /// One particle pass (`PASS`) over all particles, in the ranges of the
-    /// last pair loop (the gathering passes first subtract the range's halo
+    /// One particle pass (`PASS`) over all particles, in the grain ranges
+    /// of the last cut ([`Balance`]; the gathering passes first subtract the range's halo
     /// entries, [`apply_halo`]) and chunks of [`PARTICLE_CHUNK`], backward
     /// (module docs, "Sweep directions"); returns the first non-finite
     /// particle of a drift.
@@ -2215,7 +2240,7 @@ impl Simulation {
             },
             stats: &mut self.drift_stats,
         };
-        sweep_back(run, &self.balance.ranges, parallel, true, &run_range);
+        sweep_back(run, &self.balance.grains, parallel, true, &run_range);
         if PASS == GATHER_KICK_DRIFT {
             self.force_zero = true;
         }
@@ -2970,7 +2995,8 @@ mod tests {
 
     /// The cut gives each range as many pairs, the first range `extra`
     /// more; it cuts once per list and thread count, the extra work taken
-    /// from the last cut's incoming pairs.
+    /// from the last cut's incoming pairs. The particle passes' ranges hold
+    /// as many chunks.
     #[test]
     fn a_cut_gives_each_range_as_many_pairs_and_the_first_its_extra() {
         let n = 64 * PARTICLE_CHUNK;
@@ -3004,6 +3030,24 @@ mod tests {
         assert_eq!(bal.ranges, [0, n / 2 + PARTICLE_CHUNK, n]);
         assert!(bal.recut((1, 1, 4), &row_start, n, 4), "a new thread count");
         assert_eq!(bal.ranges.len(), 5);
+        // The particle passes: as many whole chunks per range, whatever the
+        // pairs.
+        assert_eq!(bal.grains, [0, n / 4, n / 2, 3 * n / 4, n]);
+        let mut g = Vec::new();
+        grain_ranges(10 * PARTICLE_CHUNK + 5, 3, &mut g);
+        assert_eq!(
+            g,
+            [
+                0,
+                3 * PARTICLE_CHUNK,
+                7 * PARTICLE_CHUNK,
+                10 * PARTICLE_CHUNK + 5
+            ]
+        );
+        grain_ranges(2 * PARTICLE_CHUNK, 8, &mut g);
+        assert_eq!(g, [0, PARTICLE_CHUNK, 2 * PARTICLE_CHUNK]);
+        grain_ranges(5, 2, &mut g);
+        assert_eq!(g, [0, 5]);
     }
 
     /// The skin walk: a trial ends every `SKIN_TRIAL_BUILDS` builds; the
