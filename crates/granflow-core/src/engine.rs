@@ -31,14 +31,13 @@
 //! (the first sum interleaved with the second as the pairs come). On T
 //! threads the rows are cut into [`RANGES_PER_THREAD`] T ranges of whole
 //! chunks with about as much work each ([`row_ranges`], "Balance" below;
-//! rayon runs them). A range
-//! skips the j side of a direct pair whose j lies past its end; the range
-//! that holds j computes those pairs again first, in pair order (its
-//! *incoming* pass over the rows of the block before its start,
-//! [`incoming_pairs`]: 1.2 % of the listed pairs per range boundary at
-//! 1e5 grains), then its own rows. A pair force is the same bits wherever
-//! it is computed, so every particle receives the
-//! same terms in the same order for any number of threads: the cut moves
+//! rayon runs them). A range skips the j side of a direct pair whose j
+//! lies past its end; the range that holds j computes those pairs again
+//! first, in pair order (its *incoming* pass over the rows of the block
+//! before its start, [`incoming_pairs`]: 1.2 % of the listed pairs per
+//! range boundary at 1e5 grains), then its own rows. A pair force is the
+//! same bits wherever it is computed, so every particle receives the same
+//! terms in the same order for any number of threads: the cut moves
 //! only work. The halo buckets are kept per range and target block and
 //! applied range after range, pair order again. Every floating-point
 //! operation therefore happens in the same order for any number of
@@ -110,8 +109,9 @@
 //! ([`grain_ranges`]): the rows of the first grains list the pairs across
 //! the periodic image of the slowest index, so a cut by pairs leaves the
 //! last range about 4 % more grains at 1e5, and its thread the particle
-//! pass's wait (docs/performance.md, round 20). How the work is shared never changes
-//! a bit (above); only how long the threads wait for each other. A cut by
+//! pass's wait (docs/performance.md, round 20). How the work is shared
+//! never changes a bit (above); only how long the threads wait for each
+//! other. A cut by
 //! the measured time of each range, and particle passes split finer so
 //! that the threads could steal parts of ranges, halved the time a thread
 //! waits but not the step's (docs/performance.md, round 17): two threads
@@ -2201,8 +2201,9 @@ impl Simulation {
     }
 
     /// One particle pass (`PASS`) over all particles, in the grain ranges
-    /// of the last cut ([`Balance`]; the gathering passes first subtract the range's halo
-    /// entries, [`apply_halo`]) and chunks of [`PARTICLE_CHUNK`], backward
+    /// of the last cut ([`Balance`]; the gathering passes first subtract
+    /// the range's halo entries, [`apply_halo`]) and chunks of
+    /// [`PARTICLE_CHUNK`], backward
     /// (module docs, "Sweep directions"); returns the first non-finite
     /// particle of a drift.
     fn particle_pass<const PASS: u8>(&mut self, parallel: bool) -> Option<usize> {
